@@ -1,0 +1,90 @@
+//! The part catalogue (formats.md §1): part types with their shapes, planar and linear
+//! features, grasps and symmetries. These types are the vocabulary the rest of the crate
+//! uses; `parse` turns catalogue TOML into them and validates every rule of the spec.
+
+mod parse;
+
+pub use parse::{parse_catalog, CatalogError};
+
+use nalgebra::{Isometry3, Point3, Unit, Vector3};
+
+/// A whole catalogue: every part type, in file order.
+#[derive(Debug, Clone)]
+pub struct Catalog {
+    pub types: Vec<PartType>,
+}
+
+impl Catalog {
+    /// Index of a part type by its name.
+    pub fn type_index(&self, name: &str) -> Option<usize> {
+        self.types.iter().position(|t| t.name == name)
+    }
+}
+
+#[derive(Debug, Clone)]
+pub struct PartType {
+    pub name: String,
+    /// Nominal sRGB colour.
+    pub color: [u8; 3],
+    pub mass_kg: Option<f64>,
+    pub shapes: Vec<Shape>,
+    pub planes: Vec<PlaneFeature>,
+    pub axes: Vec<AxisFeature>,
+    pub grasps: Vec<Grasp>,
+    pub symmetries: Vec<Symmetry>,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub enum ShapeKind {
+    /// Full extents, centred on the shape's pose.
+    Box { size: Vector3<f64> },
+    /// Centred on the shape's pose, axis along its z.
+    Cylinder { radius: f64, length: f64 },
+}
+
+#[derive(Debug, Clone)]
+pub struct Shape {
+    pub kind: ShapeKind,
+    pub part_from_shape: Isometry3<f64>,
+}
+
+/// A planar feature in part coordinates: n·x + d = 0 with d = −n·point.
+#[derive(Debug, Clone)]
+pub struct PlaneFeature {
+    pub name: String,
+    /// Unit, pointing out of the material.
+    pub normal: Unit<Vector3<f64>>,
+    pub point: Point3<f64>,
+    pub samples: Vec<Point3<f64>>,
+}
+
+impl PlaneFeature {
+    pub fn offset(&self) -> f64 {
+        -self.normal.dot(&self.point.coords)
+    }
+}
+
+/// A linear feature (hole, shaft) in part coordinates.
+#[derive(Debug, Clone)]
+pub struct AxisFeature {
+    pub name: String,
+    pub point: Point3<f64>,
+    pub direction: Unit<Vector3<f64>>,
+    pub samples: Vec<Point3<f64>>,
+}
+
+#[derive(Debug, Clone)]
+pub struct Grasp {
+    pub name: String,
+    pub part_from_tcp: Isometry3<f64>,
+    /// Finger opening at the grasp, mm.
+    pub width: f64,
+}
+
+/// Rotations about `axis` (through the part origin) by multiples of 360°/order that map the
+/// part onto itself; order 0 means any angle.
+#[derive(Debug, Clone)]
+pub struct Symmetry {
+    pub axis: Unit<Vector3<f64>>,
+    pub order: u32,
+}
