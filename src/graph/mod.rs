@@ -1,1 +1,141 @@
-//! graph
+//! The assembly graph's discrete part: candidate relations between the features of every
+//! part pair (gated against the observation noise), the relation graph of contradictions
+//! within each part pair, and its clique partition.
+//!
+//! The gate: a candidate is kept when its angular and offset errors at the observed poses
+//! are both within `gate_k` standard deviations predicted from the two parts' observation
+//! noise (see `errors`). Its cost in missed true relations is measured by `teachcell eval`.
+
+mod compat;
+pub mod errors;
+
+pub use compat::CompatCache;
+pub(crate) use compat::any_perpendicular;
+
+use crate::catalog::Catalog;
+use crate::geometry::{FeaturePair, Pose, RelationKind};
+use crate::scene::Scene;
+use errors::{PartNoise, WorldFeatures};
+
+/// A candidate relation between feature `pair.fa` of part `a` and `pair.fb` of part `b`
+/// (part indices into the scene, a < b).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub struct Candidate {
+    pub a: usize,
+    pub b: usize,
+    pub pair: FeaturePair,
+}
+
+/// The candidates of one part pair and the relation graph among them.
+#[derive(Debug, Clone)]
+pub struct PairGroup {
+    pub a: usize,
+    pub b: usize,
+    /// Indices into `Graph::candidates`.
+    pub members: Vec<usize>,
+    /// Contradiction edges, as positions within `members`, each (i, j) with i < j.
+    pub edges: Vec<(usize, usize)>,
+    /// A clique partition of the relation graph (positions within `members`): at most one
+    /// relation of a clique may hold.
+    pub cliques: Vec<Vec<usize>>,
+}
+
+impl PairGroup {
+    pub fn contradicts(&self, i: usize, j: usize) -> bool {
+        let key = if i < j { (i, j) } else { (j, i) };
+        self.edges.binary_search(&key).is_ok()
+    }
+}
+
+#[derive(Debug, Clone)]
+pub struct Graph {
+    pub candidates: Vec<Candidate>,
+    pub groups: Vec<PairGroup>,
+    /// For each candidate, its group.
+    pub group_of: Vec<usize>,
+}
+
+/// Build candidates at `poses` with the given per-part noise, gated at `gate_k` sigmas.
+pub fn build(
+    catalog: &Catalog,
+    scene: &Scene,
+    poses: &[Pose],
+    noise: &[PartNoise],
+    gate_k: f64,
+    cache: &mut CompatCache,
+) -> Graph {
+    let n = scene.parts.len();
+    let world: Vec<WorldFeatures> = (0..n)
+        .map(|i| WorldFeatures::new(&catalog.types[scene.parts[i].type_index], &poses[i]))
+        .collect();
+    let mut candidates = Vec::new();
+    let mut groups = Vec::new();
+    let mut group_of = Vec::new();
+    for a in 0..n {
+        for b in a + 1..n {
+            if scene.parts[a].fixed && scene.parts[b].fixed {
+                continue;
+            }
+            let start = candidates.len();
+            for kind in [RelationKind::Coplanar, RelationKind::Colinear] {
+                let (fa_n, fb_n) = (world[a].count(kind), world[b].count(kind));
+                for fa in 0..fa_n {
+                    for fb in 0..fb_n {
+                        let pair = FeaturePair { kind, fa, fb };
+                        let e = errors::pair_errors(&world[a], &world[b], pair);
+                        if e.within_gate(&world[a], &noise[a], &world[b], &noise[b], pair, gate_k) {
+                            candidates.push(Candidate { a, b, pair });
+                        }
+                    }
+                }
+            }
+            if candidates.len() == start {
+                continue;
+            }
+            let members: Vec<usize> = (start..candidates.len()).collect();
+            let (ta, tb) = (scene.parts[a].type_index, scene.parts[b].type_index);
+            let mut edges = Vec::new();
+            for i in 0..members.len() {
+                for j in i + 1..members.len() {
+                    let (p1, p2) = (candidates[members[i]].pair, candidates[members[j]].pair);
+                    if !cache.compatible(&catalog.types, ta, tb, p1, p2) {
+                        edges.push((i, j));
+                    }
+                }
+            }
+            let cliques = clique_partition(members.len(), &edges);
+            group_of.extend(std::iter::repeat_n(groups.len(), members.len()));
+            groups.push(PairGroup { a, b, members, edges, cliques });
+        }
+    }
+    Graph { candidates, groups, group_of }
+}
+
+/// Greedy clique partition: take nodes by decreasing degree and put each into the first
+/// clique all of whose members it contradicts.
+fn clique_partition(n: usize, edges: &[(usize, usize)]) -> Vec<Vec<usize>> {
+    let mut adj = vec![vec![false; n]; n];
+    let mut degree = vec![0usize; n];
+    for &(i, j) in edges {
+        adj[i][j] = true;
+        adj[j][i] = true;
+        degree[i] += 1;
+        degree[j] += 1;
+    }
+    let mut order: Vec<usize> = (0..n).collect();
+    order.sort_by_key(|&i| std::cmp::Reverse(degree[i]));
+    let mut cliques: Vec<Vec<usize>> = Vec::new();
+    for v in order {
+        match cliques.iter_mut().find(|c| c.iter().all(|&u| adj[u][v])) {
+            Some(c) => c.push(v),
+            None => cliques.push(vec![v]),
+        }
+    }
+    cliques
+}
+
+impl Candidate {
+    pub fn kind(&self) -> RelationKind {
+        self.pair.kind
+    }
+}

@@ -1,1 +1,221 @@
-//! infer
+//! Inference: from a scene (observed poses) to a result (refined poses and the relations
+//! that hold). AG runs CEM (`cem`) and then the constrained refinement (`refine`),
+//! dropping relations that cannot hold together until the rest is exact; RDV (`rdv`) and
+//! the independent-prior ablation share every piece they can.
+
+mod cem;
+mod classes;
+mod classify;
+mod mstep;
+mod problem;
+mod rdv;
+mod refine;
+
+pub use classes::{exact_relations, spanning};
+pub use classify::Prior;
+pub use problem::Problem;
+pub use refine::{refine, Refined, EXACT_MM};
+
+use crate::catalog::Catalog;
+use crate::graph::{Candidate, CompatCache};
+use crate::scene::{FeatureRef, InferenceResult, RelationKind, RelationRecord, ResultPart, Scene};
+use std::time::Instant;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Method {
+    /// Assembly graph with the relation graph's contradictions (clique or exact pair prior).
+    Ag(Prior),
+    /// Relations as deterministic variables.
+    Rdv,
+}
+
+impl Method {
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::Ag(Prior::Independent) => "independent",
+            Method::Ag(Prior::Cliques) => "ag-cliques",
+            Method::Ag(Prior::ExactPair) => "ag",
+            Method::Rdv => "rdv",
+        }
+    }
+}
+
+/// Tuning of the inference; `Default` is what the CLI and the evaluation use.
+#[derive(Debug, Clone)]
+pub struct Options {
+    /// Candidate gate, in predicted standard deviations of angle and offset.
+    pub gate_k: f64,
+    /// Classification thresholds: χ² quantiles for 3 (coplanar) and 4 (colinear) dof.
+    pub tau_coplanar: f64,
+    pub tau_colinear: f64,
+    /// log p(s=1)/p(s=0) of a candidate.
+    pub prior_log_odds: f64,
+    /// Standard deviation of a chosen relation's sample residual in the M-step, mm.
+    pub sigma_rel: f64,
+    pub max_cem_iterations: usize,
+    pub max_sqp_iterations: usize,
+}
+
+impl Default for Options {
+    fn default() -> Self {
+        Options {
+            gate_k: 5.0,
+            // χ² quantiles at 1 − 1e-3.
+            tau_coplanar: 16.27,
+            tau_colinear: 18.47,
+            prior_log_odds: 0.0,
+            sigma_rel: 0.05,
+            max_cem_iterations: 30,
+            max_sqp_iterations: 30,
+        }
+    }
+}
+
+/// Everything a method concluded, in the crate's own terms (the result file is made from it).
+#[derive(Debug, Clone)]
+pub struct Outcome {
+    pub poses: Vec<crate::geometry::Pose>,
+    pub relations: Vec<Candidate>,
+    pub max_relation_residual: f64,
+    pub converged: bool,
+    pub warnings: Vec<String>,
+    pub iterations: usize,
+    /// Candidates after the gate (0 for RDV, which gates nothing).
+    pub candidates: usize,
+}
+
+/// Union of two relation lists without duplicates, sorted.
+fn merge(mut a: Vec<Candidate>, b: Vec<Candidate>) -> Vec<Candidate> {
+    a.extend(b);
+    a.sort();
+    a.dedup();
+    a
+}
+
+pub fn run(p: &Problem, method: Method, opts: &Options, cache: &mut CompatCache) -> Outcome {
+    match method {
+        Method::Ag(prior) => run_ag(p, prior, opts, cache),
+        Method::Rdv => run_rdv(p, opts),
+    }
+}
+
+fn run_ag(p: &Problem, prior: Prior, opts: &Options, cache: &mut CompatCache) -> Outcome {
+    let cem = cem::run(p, opts, prior, cache);
+    let mut warnings = Vec::new();
+    if !cem.settled {
+        warnings.push(format!("classification still changing after {} CEM rounds", cem.iterations));
+    }
+    let mut chosen: Vec<Candidate> =
+        cem.graph.candidates.iter().zip(&cem.on).filter(|(_, &o)| o).map(|(c, _)| *c).collect();
+    // Drop relations until the rest can hold together exactly.
+    loop {
+        let cons = spanning(p, &chosen);
+        let r = refine(p, &cem.poses, &cons, opts.max_sqp_iterations);
+        if r.converged || chosen.is_empty() {
+            let exact = exact_relations(p, &r.poses);
+            let max = exact.iter().map(|c| p.relation_residual(c, &r.poses)).fold(0.0, f64::max);
+            if !r.converged {
+                warnings.push(format!("refinement did not converge (residual {:.3e} mm)", r.max_residual));
+            }
+            return Outcome {
+                poses: r.poses,
+                relations: exact,
+                max_relation_residual: max,
+                converged: r.converged && cem.settled,
+                warnings,
+                iterations: cem.iterations,
+                candidates: cem.graph.candidates.len(),
+            };
+        }
+        let worst = chosen
+            .iter()
+            .enumerate()
+            .map(|(i, c)| (i, p.relation_residual(c, &r.poses)))
+            .max_by(|a, b| a.1.total_cmp(&b.1))
+            .map(|(i, _)| i)
+            .expect("chosen is not empty");
+        let dropped = chosen.remove(worst);
+        warnings.push(format!(
+            "dropped {} {}:{} – {}:{}: it cannot hold together with the other relations",
+            dropped.kind().as_str(),
+            p.scene.parts[dropped.a].id,
+            feature_name(p, dropped.a, dropped.kind(), dropped.pair.fa),
+            p.scene.parts[dropped.b].id,
+            feature_name(p, dropped.b, dropped.kind(), dropped.pair.fb),
+        ));
+    }
+}
+
+fn run_rdv(p: &Problem, opts: &Options) -> Outcome {
+    let (x, chosen) = rdv::decide(p, opts);
+    let cons = spanning(p, &chosen);
+    let r = refine(p, &x, &cons, opts.max_sqp_iterations);
+    let mut warnings = Vec::new();
+    if !r.converged {
+        warnings.push(format!(
+            "RDV's relations cannot all hold together: refinement diverged (residual {:.3e} mm)",
+            r.max_residual
+        ));
+    }
+    let exact = exact_relations(p, &r.poses);
+    let relations = merge(chosen, exact);
+    let max = relations.iter().map(|c| p.relation_residual(c, &r.poses)).fold(0.0, f64::max);
+    Outcome {
+        poses: r.poses,
+        relations,
+        max_relation_residual: max,
+        converged: r.converged,
+        warnings,
+        iterations: 1,
+        candidates: 0,
+    }
+}
+
+fn feature_name(p: &Problem, part: usize, kind: RelationKind, f: usize) -> String {
+    let t = p.type_of(part);
+    match kind {
+        RelationKind::Coplanar => t.planes[f].name.clone(),
+        RelationKind::Colinear => t.axes[f].name.clone(),
+    }
+}
+
+/// Infer a scene with one method and express the outcome as a result (formats.md §3).
+pub fn infer(catalog: &Catalog, scene: &Scene, method: Method, opts: &Options, cache: &mut CompatCache) -> InferenceResult {
+    let start = Instant::now();
+    let p = Problem::new(catalog, scene);
+    let out = run(&p, method, opts, cache);
+    let time_ms = start.elapsed().as_secs_f64() * 1e3;
+    to_result(&p, method, &out, time_ms)
+}
+
+pub fn to_result(p: &Problem, method: Method, out: &Outcome, time_ms: f64) -> InferenceResult {
+    let parts = p
+        .scene
+        .parts
+        .iter()
+        .zip(&out.poses)
+        .map(|(sp, x)| ResultPart { id: sp.id.clone(), type_name: sp.type_name.clone(), fixed: sp.fixed, world_from_part: *x })
+        .collect();
+    let relations = out
+        .relations
+        .iter()
+        .map(|c| RelationRecord {
+            kind: c.kind(),
+            a: FeatureRef { part: p.scene.parts[c.a].id.clone(), feature: feature_name(p, c.a, c.kind(), c.pair.fa) },
+            b: FeatureRef { part: p.scene.parts[c.b].id.clone(), feature: feature_name(p, c.b, c.kind(), c.pair.fb) },
+        })
+        .collect();
+    InferenceResult {
+        method: match method {
+            Method::Ag(Prior::Cliques) => "ag".into(),
+            m => m.name().into(),
+        },
+        parts,
+        relations,
+        max_relation_residual: out.max_relation_residual,
+        converged: out.converged,
+        warnings: out.warnings.clone(),
+        iterations: out.iterations,
+        time_ms,
+    }
+}

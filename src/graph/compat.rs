@@ -1,0 +1,208 @@
+//! The compatibility hypothesis test of §III.B: can two candidate relations between the same
+//! two parts hold at once, i.e. does a relative pose exist that satisfies both? It depends
+//! only on the two part types and the features involved, so answers are cached per
+//! part-type pair. An incompatible pair is an edge of the relation graph.
+//!
+//! Each relation asks the relative rotation to map one direction onto ± another (plane
+//! normals, axis directions) and the translation to satisfy 1 (coplanar) or 2 (colinear)
+//! linear equations once the rotation is known. Two direction constraints either fix the
+//! rotation (per sign choice) or, when parallel, leave one angle φ free; the translation
+//! equations are then affine in (cos φ, sin φ), so feasibility is a one-dimensional search.
+
+use crate::catalog::PartType;
+use crate::geometry::{FeaturePair, RelationKind};
+use nalgebra::{DMatrix, DVector, Matrix3, Point3, Rotation3, Unit, Vector3};
+use std::collections::HashMap;
+
+const DIR_TOL: f64 = 1e-6;
+const DIST_TOL: f64 = 1e-5;
+
+/// Answers of the compatibility test, cached per (type a, type b, relation, relation).
+#[derive(Debug, Default)]
+pub struct CompatCache {
+    answers: HashMap<(usize, usize, FeaturePair, FeaturePair), bool>,
+}
+
+impl CompatCache {
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Whether relations `p1` and `p2`, both between a part of type `ta` (side a) and one
+    /// of type `tb` (side b), can hold together.
+    pub fn compatible(
+        &mut self,
+        types: &[PartType],
+        ta: usize,
+        tb: usize,
+        p1: FeaturePair,
+        p2: FeaturePair,
+    ) -> bool {
+        let key = if p1 <= p2 { (ta, tb, p1, p2) } else { (ta, tb, p2, p1) };
+        *self
+            .answers
+            .entry(key)
+            .or_insert_with(|| compatible(&types[ta], &types[tb], p1, p2))
+    }
+
+    pub fn len(&self) -> usize {
+        self.answers.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.answers.is_empty()
+    }
+}
+
+/// What one relation demands of the relative pose b_from_a = (R, t).
+struct Demand {
+    dir_a: Vector3<f64>,
+    dir_b: Vector3<f64>,
+    point_a: Point3<f64>,
+    /// Rows n with n·(R p_a + t) = n·q_b.
+    rows: Vec<Vector3<f64>>,
+    point_b: Point3<f64>,
+}
+
+fn demand(ta: &PartType, tb: &PartType, p: FeaturePair) -> Demand {
+    match p.kind {
+        RelationKind::Coplanar => {
+            let (a, b) = (&ta.planes[p.fa], &tb.planes[p.fb]);
+            Demand {
+                dir_a: a.normal.into_inner(),
+                dir_b: b.normal.into_inner(),
+                point_a: a.point,
+                rows: vec![b.normal.into_inner()],
+                point_b: b.point,
+            }
+        }
+        RelationKind::Colinear => {
+            let (a, b) = (&ta.axes[p.fa], &tb.axes[p.fb]);
+            let u = b.direction.into_inner();
+            let e1 = any_perpendicular(&u);
+            let e2 = u.cross(&e1);
+            Demand {
+                dir_a: a.direction.into_inner(),
+                dir_b: u,
+                point_a: a.point,
+                rows: vec![e1, e2],
+                point_b: b.point,
+            }
+        }
+    }
+}
+
+pub(crate) fn any_perpendicular(u: &Vector3<f64>) -> Vector3<f64> {
+    let helper = if u.x.abs() < 0.9 { Vector3::x() } else { Vector3::y() };
+    u.cross(&helper).normalize()
+}
+
+/// Rotation taking orthonormal frame (x, y) of a onto (x', y') of b.
+fn rotation_between_frames(x: &Vector3<f64>, y: &Vector3<f64>, xb: &Vector3<f64>, yb: &Vector3<f64>) -> Matrix3<f64> {
+    let fa = Matrix3::from_columns(&[*x, *y, x.cross(y)]);
+    let fb = Matrix3::from_columns(&[*xb, *yb, xb.cross(yb)]);
+    fb * fa.transpose()
+}
+
+/// Least-squares residual norm of A t = b.
+fn inconsistency(a: &DMatrix<f64>, b: &DVector<f64>) -> f64 {
+    let svd = a.clone().svd(true, true);
+    match svd.solve(b, 1e-9) {
+        Ok(t) => (a * t - b).norm(),
+        Err(_) => f64::INFINITY,
+    }
+}
+
+fn translation_system(ds: &[&Demand; 2], r: &Matrix3<f64>) -> (DMatrix<f64>, DVector<f64>) {
+    let n = ds.iter().map(|d| d.rows.len()).sum();
+    let mut a = DMatrix::zeros(n, 3);
+    let mut b = DVector::zeros(n);
+    let mut i = 0;
+    for d in ds {
+        let rp = r * d.point_a.coords;
+        for row in &d.rows {
+            a.row_mut(i).copy_from(&row.transpose());
+            b[i] = row.dot(&(d.point_b.coords - rp));
+            i += 1;
+        }
+    }
+    (a, b)
+}
+
+fn compatible(ta: &PartType, tb: &PartType, p1: FeaturePair, p2: FeaturePair) -> bool {
+    if p1 == p2 {
+        return true;
+    }
+    let d1 = demand(ta, tb, p1);
+    let d2 = demand(ta, tb, p2);
+    let ds = [&d1, &d2];
+    let cos_a = d1.dir_a.dot(&d2.dir_a);
+    for s1 in [1.0, -1.0] {
+        for s2 in [1.0, -1.0] {
+            let y1 = d1.dir_b * s1;
+            let y2 = d2.dir_b * s2;
+            if (1.0 - cos_a.abs()) > DIR_TOL {
+                // Rotation fixed by the two directions, if their angle is preserved.
+                if (cos_a - y1.dot(&y2)).abs() > DIR_TOL {
+                    continue;
+                }
+                let xa = d1.dir_a;
+                let ya = (d2.dir_a - xa * cos_a).normalize();
+                let yb = (y2 - y1 * y1.dot(&y2)).normalize();
+                let r = rotation_between_frames(&xa, &ya, &y1, &yb);
+                let (a, b) = translation_system(&ds, &r);
+                if inconsistency(&a, &b) < DIST_TOL {
+                    return true;
+                }
+            } else {
+                // Parallel directions in a: need the images parallel with matching sense.
+                let c = cos_a.signum();
+                if (y1 * c - y2).norm() > DIR_TOL {
+                    continue;
+                }
+                let x = d1.dir_a;
+                let px = any_perpendicular(&x);
+                let py = any_perpendicular(&y1);
+                let r0 = rotation_between_frames(&x, &px, &y1, &py);
+                if feasible_over_angle(&ds, &r0, &x) {
+                    return true;
+                }
+            }
+        }
+    }
+    false
+}
+
+/// Search φ for R = R0·Rot(x, φ) making the translation equations consistent.
+fn feasible_over_angle(ds: &[&Demand; 2], r0: &Matrix3<f64>, x: &Vector3<f64>) -> bool {
+    let axis = Unit::new_normalize(*x);
+    let eval = |phi: f64| {
+        let r = r0 * Rotation3::from_axis_angle(&axis, phi).into_inner();
+        let (a, b) = translation_system(ds, &r);
+        inconsistency(&a, &b)
+    };
+    let steps = 720;
+    let (mut best_phi, mut best) = (0.0, f64::INFINITY);
+    for k in 0..steps {
+        let phi = k as f64 * std::f64::consts::TAU / steps as f64;
+        let v = eval(phi);
+        if v < best {
+            best = v;
+            best_phi = phi;
+        }
+    }
+    // Golden-section refinement around the best grid point.
+    let h = std::f64::consts::TAU / steps as f64;
+    let (mut lo, mut hi) = (best_phi - h, best_phi + h);
+    let g = 0.5 * (5f64.sqrt() - 1.0);
+    for _ in 0..80 {
+        let m1 = hi - g * (hi - lo);
+        let m2 = lo + g * (hi - lo);
+        if eval(m1) < eval(m2) {
+            hi = m2;
+        } else {
+            lo = m1;
+        }
+    }
+    best.min(eval(0.5 * (lo + hi))) < DIST_TOL
+}

@@ -1,0 +1,113 @@
+//! Coplanarity and colinearity are equivalence relations on infinite planes and lines, so
+//! the chosen relations partition the features into classes. Refinement constrains only a
+//! spanning set of each class (linear in the class size, though the relations a class
+//! implies grow with its square), and reporting scans every feature pair for what holds
+//! exactly at the final poses, so implied relations are listed too.
+
+use super::problem::Problem;
+use super::refine::EXACT_MM;
+use crate::geometry::{FeaturePair, Pose, RelationKind};
+use crate::graph::errors::{pair_errors, WorldFeatures};
+use crate::graph::Candidate;
+use std::collections::HashMap;
+
+fn find(parent: &mut [usize], i: usize) -> usize {
+    let mut r = i;
+    while parent[r] != r {
+        r = parent[r];
+    }
+    let mut j = i;
+    while parent[j] != r {
+        let next = parent[j];
+        parent[j] = r;
+        j = next;
+    }
+    r
+}
+
+/// A spanning set of constraints equivalent to `chosen`: per class, every member joined to
+/// the class's member on a fixed part when there is one, else to its first member.
+pub fn spanning(p: &Problem, chosen: &[Candidate]) -> Vec<Candidate> {
+    let mut ids: HashMap<(usize, RelationKind, usize), usize> = HashMap::new();
+    let mut nodes: Vec<(usize, RelationKind, usize)> = Vec::new();
+    let mut id = |key: (usize, RelationKind, usize), nodes: &mut Vec<_>| {
+        *ids.entry(key).or_insert_with(|| {
+            nodes.push(key);
+            nodes.len() - 1
+        })
+    };
+    let mut edges = Vec::new();
+    for c in chosen {
+        let a = id((c.a, c.pair.kind, c.pair.fa), &mut nodes);
+        let b = id((c.b, c.pair.kind, c.pair.fb), &mut nodes);
+        edges.push((a, b));
+    }
+    let mut parent: Vec<usize> = (0..nodes.len()).collect();
+    for &(a, b) in &edges {
+        let (ra, rb) = (find(&mut parent, a), find(&mut parent, b));
+        if ra != rb {
+            parent[ra.max(rb)] = ra.min(rb);
+        }
+    }
+    let mut classes: HashMap<usize, Vec<usize>> = HashMap::new();
+    for i in 0..nodes.len() {
+        let r = find(&mut parent, i);
+        classes.entry(r).or_default().push(i);
+    }
+    let mut roots: Vec<usize> = classes.keys().copied().collect();
+    roots.sort_unstable();
+    let mut out = Vec::new();
+    for r in roots {
+        let members = &classes[&r];
+        let root = members
+            .iter()
+            .copied()
+            .find(|&m| p.var[nodes[m].0].is_none())
+            .unwrap_or(members[0]);
+        for &m in members {
+            let (pr, kind, fr) = nodes[root];
+            let (pm, _, fm) = nodes[m];
+            if pm == pr || (p.var[pm].is_none() && p.var[pr].is_none()) {
+                continue;
+            }
+            let c = if pr < pm {
+                Candidate { a: pr, b: pm, pair: FeaturePair { kind, fa: fr, fb: fm } }
+            } else {
+                Candidate { a: pm, b: pr, pair: FeaturePair { kind, fa: fm, fb: fr } }
+            };
+            out.push(c);
+        }
+    }
+    out
+}
+
+/// Every same-kind feature pair on two parts (not both fixed) whose two-way residual at `x`
+/// is at most `EXACT_MM`.
+pub fn exact_relations(p: &Problem, x: &[Pose]) -> Vec<Candidate> {
+    let world: Vec<WorldFeatures> = (0..p.n()).map(|i| WorldFeatures::new(p.type_of(i), &x[i])).collect();
+    let mut out = Vec::new();
+    for a in 0..p.n() {
+        for b in a + 1..p.n() {
+            if p.var[a].is_none() && p.var[b].is_none() {
+                continue;
+            }
+            for kind in [RelationKind::Coplanar, RelationKind::Colinear] {
+                for fa in 0..world[a].count(kind) {
+                    for fb in 0..world[b].count(kind) {
+                        let pair = FeaturePair { kind, fa, fb };
+                        let e = pair_errors(&world[a], &world[b], pair);
+                        // Cheap prefilter; the exact two-way test decides.
+                        if e.angle > 1e-5 || e.offset > 1e-3 {
+                            continue;
+                        }
+                        let c = Candidate { a, b, pair };
+                        if p.relation_residual(&c, x) <= EXACT_MM {
+                            out.push(c);
+                        }
+                    }
+                }
+            }
+        }
+    }
+    out
+}

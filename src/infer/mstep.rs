@@ -1,0 +1,107 @@
+//! The M-step of CEM (eq. 9): maximise log p(Z|X) + log p(E, S = Ŝ | X) over all non-fixed
+//! poses by on-manifold Levenberg–Marquardt, each chosen relation a Gaussian virtual
+//! observation of its sample residuals with standard deviation `sigma_rel`.
+
+use super::problem::Problem;
+use crate::geometry::{Pose, Row};
+use crate::graph::Candidate;
+use nalgebra::{DMatrix, DVector};
+
+pub struct MStepReport {
+    pub iterations: usize,
+    pub cost: f64,
+}
+
+fn add_rows(p: &Problem, c: &Candidate, rows: &[Row], w: f64, h: &mut DMatrix<f64>, g: &mut DVector<f64>) -> f64 {
+    let (va, vb) = (p.var[c.a], p.var[c.b]);
+    let mut cost = 0.0;
+    for r in rows {
+        cost += w * r.r * r.r;
+        if let Some(a) = va {
+            let mut hb = h.fixed_view_mut::<6, 6>(6 * a, 6 * a);
+            hb += w * r.ja.transpose() * r.ja;
+            let mut gb = g.fixed_view_mut::<6, 1>(6 * a, 0);
+            gb += (w * r.r) * r.ja.transpose();
+        }
+        if let Some(b) = vb {
+            let mut hb = h.fixed_view_mut::<6, 6>(6 * b, 6 * b);
+            hb += w * r.jb.transpose() * r.jb;
+            let mut gb = g.fixed_view_mut::<6, 1>(6 * b, 0);
+            gb += (w * r.r) * r.jb.transpose();
+        }
+        if let (Some(a), Some(b)) = (va, vb) {
+            let cross = w * r.ja.transpose() * r.jb;
+            let mut hab = h.fixed_view_mut::<6, 6>(6 * a, 6 * b);
+            hab += cross;
+            let mut hba = h.fixed_view_mut::<6, 6>(6 * b, 6 * a);
+            hba += cross.transpose();
+        }
+    }
+    cost
+}
+
+fn cost(p: &Problem, x: &[Pose], on: &[Candidate], w: f64, rows: &mut Vec<Row>) -> f64 {
+    let mut c = p.obs_cost(x);
+    for cand in on {
+        rows.clear();
+        p.relation_rows(cand, x, rows);
+        c += rows.iter().map(|r| w * r.r * r.r).sum::<f64>();
+    }
+    c
+}
+
+/// Run LM from `x` with relations `on`; returns the improved poses.
+pub fn m_step(p: &Problem, x: &mut Vec<Pose>, on: &[Candidate], sigma_rel: f64, max_iter: usize) -> MStepReport {
+    let n = 6 * p.nvars;
+    let w = 1.0 / (sigma_rel * sigma_rel);
+    let mut rows = Vec::new();
+    let mut lambda = 1e-6;
+    let mut current = cost(p, x, on, w, &mut rows);
+    let mut iterations = 0;
+    if n == 0 {
+        return MStepReport { iterations, cost: current };
+    }
+    let mut h = DMatrix::zeros(n, n);
+    let mut g = DVector::zeros(n);
+    for _ in 0..max_iter {
+        iterations += 1;
+        h.fill(0.0);
+        g.fill(0.0);
+        p.obs_normal_equations(x, &mut h, &mut g);
+        for cand in on {
+            rows.clear();
+            p.relation_rows(cand, x, &mut rows);
+            add_rows(p, cand, &rows, w, &mut h, &mut g);
+        }
+        let mut improved = false;
+        for _ in 0..10 {
+            let mut damped = h.clone();
+            for k in 0..n {
+                damped[(k, k)] += lambda * (1.0 + h[(k, k)]);
+            }
+            let Some(chol) = damped.cholesky() else {
+                lambda *= 10.0;
+                continue;
+            };
+            let delta = -chol.solve(&g);
+            let candidate = p.retract_all(x, &delta);
+            let c = cost(p, &candidate, on, w, &mut rows);
+            if c <= current {
+                let gain = current - c;
+                *x = candidate;
+                current = c;
+                lambda = (lambda * 0.3).max(1e-12);
+                improved = true;
+                if gain <= 1e-10 * (1.0 + current) || delta.amax() < 1e-10 {
+                    return MStepReport { iterations, cost: current };
+                }
+                break;
+            }
+            lambda *= 10.0;
+        }
+        if !improved {
+            break;
+        }
+    }
+    MStepReport { iterations, cost: current }
+}
