@@ -14,7 +14,11 @@ use teachcell::scene::{parse_scene, write_result};
 const DEFAULT_CATALOG: &str = include_str!("../config/parts.toml");
 
 #[derive(Parser)]
-#[command(name = "teachcell", version, about = "Robot-cell teach station: assembly-graph inference from a demonstration")]
+#[command(
+    name = "teachcell",
+    version,
+    about = "Robot-cell teach station: assembly-graph inference from a demonstration"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -76,7 +80,8 @@ impl std::fmt::Display for BadInput {
 impl std::error::Error for BadInput {}
 
 fn read(path: &Path) -> anyhow::Result<String> {
-    std::fs::read_to_string(path).map_err(|e| BadInput(format!("{}: cannot read: {e}", path.display())).into())
+    std::fs::read_to_string(path)
+        .map_err(|e| BadInput(format!("{}: cannot read: {e}", path.display())).into())
 }
 
 fn load_catalog(path: &Path) -> anyhow::Result<Catalog> {
@@ -101,33 +106,54 @@ fn main() -> ExitCode {
 
 fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
-        Command::Infer { catalog, scene, method, out } => {
+        Command::Infer {
+            catalog,
+            scene,
+            method,
+            out,
+        } => {
             let cat = load_catalog(&catalog)?;
             let text = read(&scene)?;
-            let sc = parse_scene(&text, &scene.display().to_string(), &cat).map_err(|e| BadInput(e.to_string()))?;
+            let sc = parse_scene(&text, &scene.display().to_string(), &cat)
+                .map_err(|e| BadInput(e.to_string()))?;
             let method = match method {
                 MethodArg::Ag => Method::Ag(Prior::ExactPair),
                 MethodArg::AgCliques => Method::Ag(Prior::Cliques),
                 MethodArg::Rdv => Method::Rdv,
                 MethodArg::Independent => Method::Ag(Prior::Independent),
             };
-            let result = infer(&cat, &sc, method, &Options::default(), &mut CompatCache::new());
+            let result = infer(
+                &cat,
+                &sc,
+                method,
+                &Options::default(),
+                &mut CompatCache::new(),
+            );
             let json = write_result(&result);
             match out {
-                Some(path) => write_atomically(&path, &json).with_context(|| format!("writing {}", path.display()))?,
+                Some(path) => write_atomically(&path, &json)
+                    .with_context(|| format!("writing {}", path.display()))?,
                 None => print!("{json}"),
             }
             Ok(())
         }
-        Command::Eval { what: EvalCommand::Paper { catalog } } => {
+        Command::Eval {
+            what: EvalCommand::Paper { catalog },
+        } => {
             let cat = match catalog {
                 Some(p) => load_catalog(&p)?,
-                None => parse_catalog(DEFAULT_CATALOG, "config/parts.toml (built in)").map_err(|e| BadInput(e.to_string()))?,
+                None => parse_catalog(DEFAULT_CATALOG, "config/parts.toml (built in)")
+                    .map_err(|e| BadInput(e.to_string()))?,
             };
-            let tasks = teachcell::eval::tasks::paper_tasks(&cat).map_err(|e| BadInput(e.to_string()))?;
+            let tasks =
+                teachcell::eval::tasks::paper_tasks(&cat).map_err(|e| BadInput(e.to_string()))?;
             let columns = teachcell::eval::paper::COLUMNS;
-            let report = teachcell::eval::paper::run_paper(&cat, &tasks, &columns, &Options::default());
-            print!("{}", teachcell::eval::paper::format_report(&report, &columns));
+            let report =
+                teachcell::eval::paper::run_paper(&cat, &tasks, &columns, &Options::default());
+            print!(
+                "{}",
+                teachcell::eval::paper::format_report(&report, &columns)
+            );
             Ok(())
         }
     }
@@ -136,8 +162,14 @@ fn run(cli: Cli) -> anyhow::Result<()> {
 /// Temporary file, fsync, rename: a crash never leaves half a result behind.
 fn write_atomically(path: &Path, text: &str) -> anyhow::Result<()> {
     use std::io::Write;
-    let dir = path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
-    let tmp = dir.join(format!(".{}.tmp", path.file_name().and_then(|n| n.to_str()).unwrap_or("out")));
+    let dir = path
+        .parent()
+        .filter(|d| !d.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    let tmp = dir.join(format!(
+        ".{}.tmp",
+        path.file_name().and_then(|n| n.to_str()).unwrap_or("out")
+    ));
     let mut f = std::fs::File::create(&tmp)?;
     f.write_all(text.as_bytes())?;
     f.sync_all()?;

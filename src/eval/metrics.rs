@@ -20,9 +20,21 @@ pub fn f_measure(found: &[Candidate], truth: &[Candidate]) -> (f64, f64, f64) {
     let t: HashSet<&Candidate> = truth.iter().collect();
     let f: HashSet<&Candidate> = found.iter().collect();
     let tp = f.intersection(&t).count() as f64;
-    let precision = if f.is_empty() { 1.0 } else { tp / f.len() as f64 };
-    let recall = if t.is_empty() { 1.0 } else { tp / t.len() as f64 };
-    let fm = if precision + recall == 0.0 { 0.0 } else { 2.0 * precision * recall / (precision + recall) };
+    let precision = if f.is_empty() {
+        1.0
+    } else {
+        tp / f.len() as f64
+    };
+    let recall = if t.is_empty() {
+        1.0
+    } else {
+        tp / t.len() as f64
+    };
+    let fm = if precision + recall == 0.0 {
+        0.0
+    } else {
+        2.0 * precision * recall / (precision + recall)
+    };
     (fm, precision, recall)
 }
 
@@ -45,7 +57,13 @@ pub fn pose_errors(scene: &Scene, poses: &[Pose]) -> (f64, f64) {
 pub fn score(scene: &Scene, poses: &[Pose], found: &[Candidate], truth: &[Candidate]) -> Scores {
     let (f, precision, recall) = f_measure(found, truth);
     let (err_trans, err_rot) = pose_errors(scene, poses);
-    Scores { f, precision, recall, err_trans, err_rot }
+    Scores {
+        f,
+        precision,
+        recall,
+        err_trans,
+        err_rot,
+    }
 }
 
 pub fn median(v: &mut [f64]) -> f64 {

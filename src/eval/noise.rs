@@ -20,8 +20,16 @@ pub fn observe(scene: &Scene, sigma_t: f64, sigma_r_deg: f64, seed: u64) -> Scen
     let mut out = scene.clone();
     for p in out.parts.iter_mut().filter(|p| !p.fixed) {
         let truth = p.truth.unwrap_or(p.world_from_part);
-        let et = Vector3::new(nt.sample(&mut rng), nt.sample(&mut rng), nt.sample(&mut rng));
-        let w = Vector3::new(nr.sample(&mut rng), nr.sample(&mut rng), nr.sample(&mut rng));
+        let et = Vector3::new(
+            nt.sample(&mut rng),
+            nt.sample(&mut rng),
+            nt.sample(&mut rng),
+        );
+        let w = Vector3::new(
+            nr.sample(&mut rng),
+            nr.sample(&mut rng),
+            nr.sample(&mut rng),
+        );
         p.world_from_part = Isometry3::from_parts(
             Translation3::from(truth.translation.vector + et),
             truth.rotation * so3_exp(&w),

@@ -65,12 +65,22 @@ pub struct Report {
 }
 
 pub fn truth_relations(p: &Problem, scene: &Scene) -> Vec<Candidate> {
-    let truth: Vec<_> = scene.parts.iter().map(|q| q.truth.unwrap_or(q.world_from_part)).collect();
+    let truth: Vec<_> = scene
+        .parts
+        .iter()
+        .map(|q| q.truth.unwrap_or(q.world_from_part))
+        .collect();
     exact_relations(p, &truth)
 }
 
 /// Evaluate one observed scene with one column.
-pub fn evaluate(catalog: &Catalog, scene: &Scene, column: Column, opts: &Options, cache: &mut CompatCache) -> (Scores, bool, f64, f64) {
+pub fn evaluate(
+    catalog: &Catalog,
+    scene: &Scene,
+    column: Column,
+    opts: &Options,
+    cache: &mut CompatCache,
+) -> (Scores, bool, f64, f64) {
     let p = Problem::new(catalog, scene);
     let truth = truth_relations(&p, scene);
     let start = Instant::now();
@@ -85,7 +95,12 @@ pub fn evaluate(catalog: &Catalog, scene: &Scene, column: Column, opts: &Options
         }
     };
     let ms = start.elapsed().as_secs_f64() * 1e3;
-    (score(scene, &poses, &found, &truth), converged, ms, residual)
+    (
+        score(scene, &poses, &found, &truth),
+        converged,
+        ms,
+        residual,
+    )
 }
 
 pub fn run_paper(catalog: &Catalog, tasks: &[Task], columns: &[Column], opts: &Options) -> Report {
@@ -97,8 +112,9 @@ pub fn run_paper(catalog: &Catalog, tasks: &[Task], columns: &[Column], opts: &O
     for (ti, task) in tasks.iter().enumerate() {
         let mut per_level = Vec::new();
         for (li, &(st, sr)) in LEVELS.iter().enumerate() {
-            let scenes: Vec<Scene> =
-                (0..TRIALS).map(|k| observe(&task.scene, st, sr, 1000 * ti as u64 + 100 * li as u64 + k)).collect();
+            let scenes: Vec<Scene> = (0..TRIALS)
+                .map(|k| observe(&task.scene, st, sr, 1000 * ti as u64 + 100 * li as u64 + k))
+                .collect();
             for s in &scenes {
                 let p = Problem::new(catalog, s);
                 let truth = truth_relations(&p, s);
@@ -144,15 +160,33 @@ pub fn run_paper(catalog: &Catalog, tasks: &[Task], columns: &[Column], opts: &O
         }
         cells.push(per_level);
     }
-    Report { tasks: tasks.iter().map(|t| t.name.clone()).collect(), cells, gate_missed, truth_total, max_reported_residual }
+    Report {
+        tasks: tasks.iter().map(|t| t.name.clone()).collect(),
+        cells,
+        gate_missed,
+        truth_total,
+        max_reported_residual,
+    }
 }
 
-fn table(out: &mut String, title: &str, r: &Report, columns: &[Column], value: &dyn Fn(&Cell) -> f64, digits: usize) {
+fn table(
+    out: &mut String,
+    title: &str,
+    r: &Report,
+    columns: &[Column],
+    value: &dyn Fn(&Cell) -> f64,
+    digits: usize,
+) {
     let w = 7;
     let _ = writeln!(out, "{title}");
     let _ = write!(out, "{:<10}", "Noise");
     for l in 0..LEVELS.len() {
-        let _ = write!(out, "{:<width$}", format!("N{}", l + 1), width = w * columns.len() + 2);
+        let _ = write!(
+            out,
+            "{:<width$}",
+            format!("N{}", l + 1),
+            width = w * columns.len() + 2
+        );
     }
     let _ = writeln!(out);
     let _ = write!(out, "{:<10}", "Method");
@@ -166,10 +200,10 @@ fn table(out: &mut String, title: &str, r: &Report, columns: &[Column], value: &
     let mut sums = vec![vec![0.0; columns.len()]; LEVELS.len()];
     for (ti, name) in r.tasks.iter().enumerate() {
         let _ = write!(out, "{:<10}", name);
-        for l in 0..LEVELS.len() {
-            for (ci, _) in columns.iter().enumerate() {
+        for (l, level_sums) in sums.iter_mut().enumerate() {
+            for (ci, sum) in level_sums.iter_mut().enumerate() {
                 let v = value(&r.cells[ti][l][ci]);
-                sums[l][ci] += v;
+                *sum += v;
                 let _ = write!(out, "{:>w$.digits$}", v);
             }
             let _ = write!(out, "  ");
@@ -189,25 +223,95 @@ fn table(out: &mut String, title: &str, r: &Report, columns: &[Column], value: &
 
 pub fn format_report(r: &Report, columns: &[Column]) -> String {
     let mut out = String::new();
-    let f_cols: Vec<Column> = columns.iter().copied().filter(|c| *c != Column::Limit).collect();
-    let f_idx: Vec<usize> = f_cols.iter().map(|c| columns.iter().position(|x| x == c).unwrap()).collect();
+    let f_cols: Vec<Column> = columns
+        .iter()
+        .copied()
+        .filter(|c| *c != Column::Limit)
+        .collect();
+    let f_idx: Vec<usize> = f_cols
+        .iter()
+        .map(|c| columns.iter().position(|x| x == c).unwrap())
+        .collect();
     let sub = Report {
         tasks: r.tasks.clone(),
-        cells: r.cells.iter().map(|lv| lv.iter().map(|row| f_idx.iter().map(|&i| row[i]).collect()).collect()).collect(),
+        cells: r
+            .cells
+            .iter()
+            .map(|lv| {
+                lv.iter()
+                    .map(|row| f_idx.iter().map(|&i| row[i]).collect())
+                    .collect()
+            })
+            .collect(),
         gate_missed: r.gate_missed,
         truth_total: r.truth_total,
         max_reported_residual: r.max_reported_residual,
     };
-    table(&mut out, "TABLE I. Relation F-measure (mean of 5 trials)", &sub, &f_cols, &|c| c.f, 2);
-    table(&mut out, "TABLE II. Translational error err_trans, mm^2 as eq. 15 is written (median of 5)", r, columns, &|c| c.err_trans, 2);
-    table(&mut out, "TABLE IIb. sqrt(err_trans), mm", r, columns, &|c| c.err_trans.sqrt(), 2);
-    table(&mut out, "TABLE III. Rotational error err_rot, eq. 16 (median of 5)", r, columns, &|c| c.err_rot, 3);
-    table(&mut out, "Trials flagged converged: false (of 5)", r, columns, &|c| c.not_converged as f64, 0);
-    table(&mut out, "Median solve time, ms", r, columns, &|c| c.time_ms, 2);
-    let _ = writeln!(out, "Gate (k sigmas at the observations): true relations missed per level:");
+    table(
+        &mut out,
+        "TABLE I. Relation F-measure (mean of 5 trials)",
+        &sub,
+        &f_cols,
+        &|c| c.f,
+        2,
+    );
+    table(
+        &mut out,
+        "TABLE II. Translational error err_trans, mm^2 as eq. 15 is written (median of 5)",
+        r,
+        columns,
+        &|c| c.err_trans,
+        2,
+    );
+    table(
+        &mut out,
+        "TABLE IIb. sqrt(err_trans), mm",
+        r,
+        columns,
+        &|c| c.err_trans.sqrt(),
+        2,
+    );
+    table(
+        &mut out,
+        "TABLE III. Rotational error err_rot, eq. 16 (median of 5)",
+        r,
+        columns,
+        &|c| c.err_rot,
+        3,
+    );
+    table(
+        &mut out,
+        "Trials flagged converged: false (of 5)",
+        r,
+        columns,
+        &|c| c.not_converged as f64,
+        0,
+    );
+    table(
+        &mut out,
+        "Median solve time, ms",
+        r,
+        columns,
+        &|c| c.time_ms,
+        2,
+    );
+    let _ = writeln!(
+        out,
+        "Gate (k sigmas at the observations): true relations missed per level:"
+    );
     for l in 0..LEVELS.len() {
-        let _ = writeln!(out, "  N{}: {} of {}", l + 1, r.gate_missed[l], r.truth_total[l]);
+        let _ = writeln!(
+            out,
+            "  N{}: {} of {}",
+            l + 1,
+            r.gate_missed[l],
+            r.truth_total[l]
+        );
     }
-    let _ = writeln!(out, "Largest residual of a reported relation in a converged AG/IND/LIMIT result: {:.3e} mm", r.max_reported_residual);
+    let _ = writeln!(
+        out,
+        "Largest residual of a reported relation in a converged AG/IND/LIMIT result: {:.3e} mm",
+        r.max_reported_residual
+    );
     out
 }

@@ -26,11 +26,21 @@ pub struct FeaturePair {
 
 impl FeaturePair {
     pub fn swapped(self) -> Self {
-        FeaturePair { kind: self.kind, fa: self.fb, fb: self.fa }
+        FeaturePair {
+            kind: self.kind,
+            fa: self.fb,
+            fb: self.fa,
+        }
     }
 }
 
-fn row(r: f64, dp: &Vector3<f64>, world_from_a: &Pose, s: &Point3<f64>, dq_b: (&Vector3<f64>, &Vector3<f64>)) -> Row {
+fn row(
+    r: f64,
+    dp: &Vector3<f64>,
+    world_from_a: &Pose,
+    s: &Point3<f64>,
+    dq_b: (&Vector3<f64>, &Vector3<f64>),
+) -> Row {
     // dp: derivative of r w.r.t. the world point p = R_a s + t_a (as a world vector)
     // dq_b: derivative of r w.r.t. δt_b and δθ_b
     let u = world_from_a.rotation.inverse_transform_vector(dp);
@@ -73,7 +83,11 @@ pub fn colinear_rows(
 ) {
     let u = ab.direction.into_inner();
     let proj = Matrix3::identity() - u * u.transpose();
-    let rb_t = world_from_b.rotation.inverse().to_rotation_matrix().into_inner();
+    let rb_t = world_from_b
+        .rotation
+        .inverse()
+        .to_rotation_matrix()
+        .into_inner();
     // d r / d p (world) = P R_bᵀ; d r / d δt_b = -P R_bᵀ; d r / d δθ_b = P [q]×
     let dr_dp = proj * rb_t;
     for s in &aa.samples {
@@ -128,7 +142,14 @@ pub fn relation_rows_both(
 ) {
     relation_rows(pair, type_a, world_from_a, type_b, world_from_b, out);
     let start = out.len();
-    relation_rows(pair.swapped(), type_b, world_from_b, type_a, world_from_a, out);
+    relation_rows(
+        pair.swapped(),
+        type_b,
+        world_from_b,
+        type_a,
+        world_from_a,
+        out,
+    );
     for r in &mut out[start..] {
         std::mem::swap(&mut r.ja, &mut r.jb);
     }
@@ -193,18 +214,34 @@ mod tests {
             .iter()
             .map(|(a, b)| point + e1 * *a + e2 * *b)
             .collect();
-        PlaneFeature { name: "p".into(), normal: n, point, samples }
+        PlaneFeature {
+            name: "p".into(),
+            normal: n,
+            point,
+            samples,
+        }
     }
 
     fn tilted_axis() -> AxisFeature {
         let d = Unit::new_normalize(Vector3::new(0.1, 1.0, -0.4));
         let point = Point3::new(3.0, -1.0, 2.0);
-        AxisFeature { name: "a".into(), point, direction: d, samples: vec![point - d.into_inner() * 15.0, point + d.into_inner() * 20.0] }
+        AxisFeature {
+            name: "a".into(),
+            point,
+            direction: d,
+            samples: vec![point - d.into_inner() * 15.0, point + d.into_inner() * 20.0],
+        }
     }
 
     fn poses() -> (Pose, Pose) {
-        let a = Isometry3::from_parts(Translation3::new(10.0, -4.0, 30.0), UnitQuaternion::from_euler_angles(0.3, -0.2, 1.1));
-        let b = Isometry3::from_parts(Translation3::new(-7.0, 12.0, 3.0), UnitQuaternion::from_euler_angles(-0.5, 0.4, 2.0));
+        let a = Isometry3::from_parts(
+            Translation3::new(10.0, -4.0, 30.0),
+            UnitQuaternion::from_euler_angles(0.3, -0.2, 1.1),
+        );
+        let b = Isometry3::from_parts(
+            Translation3::new(-7.0, 12.0, 3.0),
+            UnitQuaternion::from_euler_angles(-0.5, 0.4, 2.0),
+        );
         (a, b)
     }
 
@@ -224,8 +261,16 @@ mod tests {
             for (k, r) in rows.iter().enumerate() {
                 let fa = (pa[k].r - ma[k].r) / (2.0 * h);
                 let fb = (pb[k].r - mb[k].r) / (2.0 * h);
-                assert!((fa - r.ja[c]).abs() < 1e-5 * (1.0 + fa.abs()), "row {k} d/da[{c}]: fd {fa} vs {}", r.ja[c]);
-                assert!((fb - r.jb[c]).abs() < 1e-5 * (1.0 + fb.abs()), "row {k} d/db[{c}]: fd {fb} vs {}", r.jb[c]);
+                assert!(
+                    (fa - r.ja[c]).abs() < 1e-5 * (1.0 + fa.abs()),
+                    "row {k} d/da[{c}]: fd {fa} vs {}",
+                    r.ja[c]
+                );
+                assert!(
+                    (fb - r.jb[c]).abs() < 1e-5 * (1.0 + fb.abs()),
+                    "row {k} d/db[{c}]: fd {fb} vs {}",
+                    r.jb[c]
+                );
             }
         }
     }
@@ -247,14 +292,40 @@ mod tests {
         let pa = tilted_plane();
         let (xa, _) = poses();
         // A part b whose plane is plane a flipped in place: contact, normals opposite.
-        let flip = Isometry3::from_parts(Translation3::from(pa.point.coords), UnitQuaternion::from_axis_angle(&Unit::new_normalize(pa.normal.cross(&Vector3::x())), std::f64::consts::PI))
-            * Isometry3::from_parts(Translation3::from(-pa.point.coords), UnitQuaternion::identity());
+        let flip = Isometry3::from_parts(
+            Translation3::from(pa.point.coords),
+            UnitQuaternion::from_axis_angle(
+                &Unit::new_normalize(pa.normal.cross(&Vector3::x())),
+                std::f64::consts::PI,
+            ),
+        ) * Isometry3::from_parts(
+            Translation3::from(-pa.point.coords),
+            UnitQuaternion::identity(),
+        );
         let xb = xa * flip;
-        let mut t = crate::catalog::PartType { name: "t".into(), color: [0; 3], mass_kg: None, shapes: vec![], planes: vec![pa], axes: vec![], grasps: vec![], symmetries: vec![] };
-        let pair = FeaturePair { kind: RelationKind::Coplanar, fa: 0, fb: 0 };
+        let mut t = crate::catalog::PartType {
+            name: "t".into(),
+            color: [0; 3],
+            mass_kg: None,
+            shapes: vec![],
+            planes: vec![pa],
+            axes: vec![],
+            grasps: vec![],
+            symmetries: vec![],
+        };
+        let pair = FeaturePair {
+            kind: RelationKind::Coplanar,
+            fa: 0,
+            fb: 0,
+        };
         assert!(relation_residual(pair, &t, &xa, &t, &xb) < 1e-9);
-        let shifted = xb * Isometry3::translation(0.0, 0.0, 0.0) ;
-        let moved = Isometry3::from_parts(Translation3::from(shifted.translation.vector + xa.rotation * t.planes[0].normal.into_inner() * 0.5), shifted.rotation);
+        let shifted = xb * Isometry3::translation(0.0, 0.0, 0.0);
+        let moved = Isometry3::from_parts(
+            Translation3::from(
+                shifted.translation.vector + xa.rotation * t.planes[0].normal.into_inner() * 0.5,
+            ),
+            shifted.rotation,
+        );
         assert!((relation_residual(pair, &t, &xa, &t, &moved) - 0.5).abs() < 1e-9);
         t.planes.clear();
     }

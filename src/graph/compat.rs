@@ -38,7 +38,11 @@ impl CompatCache {
         p1: FeaturePair,
         p2: FeaturePair,
     ) -> bool {
-        let key = if p1 <= p2 { (ta, tb, p1, p2) } else { (ta, tb, p2, p1) };
+        let key = if p1 <= p2 {
+            (ta, tb, p1, p2)
+        } else {
+            (ta, tb, p2, p1)
+        };
         *self
             .answers
             .entry(key)
@@ -93,12 +97,21 @@ fn demand(ta: &PartType, tb: &PartType, p: FeaturePair) -> Demand {
 }
 
 pub(crate) fn any_perpendicular(u: &Vector3<f64>) -> Vector3<f64> {
-    let helper = if u.x.abs() < 0.9 { Vector3::x() } else { Vector3::y() };
+    let helper = if u.x.abs() < 0.9 {
+        Vector3::x()
+    } else {
+        Vector3::y()
+    };
     u.cross(&helper).normalize()
 }
 
 /// Rotation taking orthonormal frame (x, y) of a onto (x', y') of b.
-fn rotation_between_frames(x: &Vector3<f64>, y: &Vector3<f64>, xb: &Vector3<f64>, yb: &Vector3<f64>) -> Matrix3<f64> {
+fn rotation_between_frames(
+    x: &Vector3<f64>,
+    y: &Vector3<f64>,
+    xb: &Vector3<f64>,
+    yb: &Vector3<f64>,
+) -> Matrix3<f64> {
     let fa = Matrix3::from_columns(&[*x, *y, x.cross(y)]);
     let fb = Matrix3::from_columns(&[*xb, *yb, xb.cross(yb)]);
     fb * fa.transpose()

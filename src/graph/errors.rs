@@ -20,12 +20,16 @@ pub struct PartNoise {
 
 impl PartNoise {
     pub fn fixed() -> Self {
-        PartNoise { cov: Matrix6::zeros() }
+        PartNoise {
+            cov: Matrix6::zeros(),
+        }
     }
 
     pub fn observed(sigma_t_mm: f64, sigma_r_deg: f64) -> Self {
         let (t2, r2) = (sigma_t_mm.powi(2), sigma_r_deg.to_radians().powi(2));
-        PartNoise { cov: Matrix6::from_diagonal(&nalgebra::Vector6::new(t2, t2, t2, r2, r2, r2)) }
+        PartNoise {
+            cov: Matrix6::from_diagonal(&nalgebra::Vector6::new(t2, t2, t2, r2, r2, r2)),
+        }
     }
 }
 
@@ -70,7 +74,11 @@ impl WorldFeatures {
                 centroid: pose * centroid(&a.samples),
             })
             .collect();
-        WorldFeatures { pose: *pose, planes, axes }
+        WorldFeatures {
+            pose: *pose,
+            planes,
+            axes,
+        }
     }
 
     pub fn count(&self, kind: RelationKind) -> usize {
@@ -113,9 +121,16 @@ pub fn pair_errors(wa: &WorldFeatures, wb: &WorldFeatures, pair: FeaturePair) ->
             0.5 * (fb.dir.dot(&(fa.centroid - fb.point)).abs()
                 + fa.dir.dot(&(fb.centroid - fa.point)).abs())
         }
-        RelationKind::Colinear => 0.5 * (perp_distance(&fa.centroid, fb) + perp_distance(&fb.centroid, fa)),
+        RelationKind::Colinear => {
+            0.5 * (perp_distance(&fa.centroid, fb) + perp_distance(&fb.centroid, fa))
+        }
     };
-    PairErrors { angle, offset, mid: Point3::from((fa.centroid.coords + fb.centroid.coords) * 0.5), dir: fb.dir }
+    PairErrors {
+        angle,
+        offset,
+        mid: Point3::from((fa.centroid.coords + fb.centroid.coords) * 0.5),
+        dir: fb.dir,
+    }
 }
 
 fn quad(g: &RowVector6<f64>, cov: &Matrix6<f64>) -> f64 {
@@ -123,7 +138,12 @@ fn quad(g: &RowVector6<f64>, cov: &Matrix6<f64>) -> f64 {
 }
 
 /// Variances of (angle, offset) contributed by one part's pose uncertainty.
-fn part_variances(pose: &Pose, noise: &PartNoise, e: &PairErrors, kind: RelationKind) -> (f64, f64) {
+fn part_variances(
+    pose: &Pose,
+    noise: &PartNoise,
+    e: &PairErrors,
+    kind: RelationKind,
+) -> (f64, f64) {
     let cov = &noise.cov;
     let e1 = crate::graph::any_perpendicular(&e.dir);
     let e2 = e.dir.cross(&e1);
@@ -132,7 +152,9 @@ fn part_variances(pose: &Pose, noise: &PartNoise, e: &PairErrors, kind: Relation
         RowVector6::new(0.0, 0.0, 0.0, l.x, l.y, l.z)
     };
     let var_angle = 0.5 * (quad(&rot_row(&e1), cov) + quad(&rot_row(&e2), cov));
-    let s = pose.rotation.inverse_transform_vector(&(e.mid - pose.translation.vector).coords);
+    let s = pose
+        .rotation
+        .inverse_transform_vector(&(e.mid - pose.translation.vector).coords);
     let disp_row = |d: &Vector3<f64>| {
         let m = s.cross(&pose.rotation.inverse_transform_vector(d));
         RowVector6::new(d.x, d.y, d.z, m.x, m.y, m.z)
@@ -146,19 +168,44 @@ fn part_variances(pose: &Pose, noise: &PartNoise, e: &PairErrors, kind: Relation
 
 impl PairErrors {
     /// Predicted variances of (angle, offset) from both parts' uncertainty plus the slack.
-    pub fn variances(&self, wa: &WorldFeatures, na: &PartNoise, wb: &WorldFeatures, nb: &PartNoise, kind: RelationKind) -> (f64, f64) {
+    pub fn variances(
+        &self,
+        wa: &WorldFeatures,
+        na: &PartNoise,
+        wb: &WorldFeatures,
+        nb: &PartNoise,
+        kind: RelationKind,
+    ) -> (f64, f64) {
         let (aa, oa) = part_variances(&wa.pose, na, self, kind);
         let (ab, ob) = part_variances(&wb.pose, nb, self, kind);
-        (aa + ab + SLACK_ANGLE_RAD.powi(2), oa + ob + SLACK_OFFSET_MM.powi(2))
+        (
+            aa + ab + SLACK_ANGLE_RAD.powi(2),
+            oa + ob + SLACK_OFFSET_MM.powi(2),
+        )
     }
 
     /// Squared normalised error: angle and offset against their predicted deviations.
-    pub fn mahalanobis2(&self, wa: &WorldFeatures, na: &PartNoise, wb: &WorldFeatures, nb: &PartNoise, kind: RelationKind) -> f64 {
+    pub fn mahalanobis2(
+        &self,
+        wa: &WorldFeatures,
+        na: &PartNoise,
+        wb: &WorldFeatures,
+        nb: &PartNoise,
+        kind: RelationKind,
+    ) -> f64 {
         let (va, vo) = self.variances(wa, na, wb, nb, kind);
         self.angle.powi(2) / va + self.offset.powi(2) / vo
     }
 
-    pub fn within_gate(&self, wa: &WorldFeatures, na: &PartNoise, wb: &WorldFeatures, nb: &PartNoise, pair: FeaturePair, k: f64) -> bool {
+    pub fn within_gate(
+        &self,
+        wa: &WorldFeatures,
+        na: &PartNoise,
+        wb: &WorldFeatures,
+        nb: &PartNoise,
+        pair: FeaturePair,
+        k: f64,
+    ) -> bool {
         // Cheap rejection first: most feature pairs are far off in angle.
         let (va, vo) = self.variances(wa, na, wb, nb, pair.kind);
         self.angle <= k * va.sqrt() && self.offset <= k * vo.sqrt()

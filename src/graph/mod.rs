@@ -9,8 +9,8 @@
 mod compat;
 pub mod errors;
 
-pub use compat::CompatCache;
 pub(crate) use compat::any_perpendicular;
+pub use compat::CompatCache;
 
 use crate::catalog::Catalog;
 use crate::geometry::{FeaturePair, Pose, RelationKind};
@@ -105,10 +105,20 @@ pub fn build(
             }
             let cliques = clique_partition(members.len(), &edges);
             group_of.extend(std::iter::repeat_n(groups.len(), members.len()));
-            groups.push(PairGroup { a, b, members, edges, cliques });
+            groups.push(PairGroup {
+                a,
+                b,
+                members,
+                edges,
+                cliques,
+            });
         }
     }
-    Graph { candidates, groups, group_of }
+    Graph {
+        candidates,
+        groups,
+        group_of,
+    }
 }
 
 /// Greedy clique partition: take nodes by decreasing degree and put each into the first

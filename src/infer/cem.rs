@@ -29,7 +29,13 @@ pub struct CemOutcome {
 
 pub fn observation_noise(p: &Problem) -> Vec<PartNoise> {
     (0..p.n())
-        .map(|i| if p.var[i].is_some() { PartNoise::observed(p.sigma_t[i], p.sigma_r[i].to_degrees()) } else { PartNoise::fixed() })
+        .map(|i| {
+            if p.var[i].is_some() {
+                PartNoise::observed(p.sigma_t[i], p.sigma_r[i].to_degrees())
+            } else {
+                PartNoise::fixed()
+            }
+        })
         .collect()
 }
 
@@ -69,18 +75,31 @@ pub fn gains(p: &Problem, graph: &Graph, x: &[Pose], on: &[bool], opts: &Options
         *by_group.entry((c.b, g)).or_insert_with(Matrix6::zeros) += ib;
     }
     let cov_of = |info: &Matrix6<f64>| info.try_inverse().unwrap_or_else(Matrix6::zeros);
-    let base: Vec<PartNoise> =
-        (0..p.n()).map(|i| if p.var[i].is_some() { PartNoise { cov: cov_of(&total[i]) } } else { PartNoise::fixed() }).collect();
+    let base: Vec<PartNoise> = (0..p.n())
+        .map(|i| {
+            if p.var[i].is_some() {
+                PartNoise {
+                    cov: cov_of(&total[i]),
+                }
+            } else {
+                PartNoise::fixed()
+            }
+        })
+        .collect();
     let noise_without = |i: usize, g: usize| -> PartNoise {
         if p.var[i].is_none() {
             return PartNoise::fixed();
         }
         match by_group.get(&(i, g)) {
-            Some(own) => PartNoise { cov: cov_of(&(total[i] - own)) },
+            Some(own) => PartNoise {
+                cov: cov_of(&(total[i] - own)),
+            },
             None => base[i],
         }
     };
-    let world: Vec<WorldFeatures> = (0..p.n()).map(|i| WorldFeatures::new(p.type_of(i), &x[i])).collect();
+    let world: Vec<WorldFeatures> = (0..p.n())
+        .map(|i| WorldFeatures::new(p.type_of(i), &x[i]))
+        .collect();
     let mut out = vec![0.0; graph.candidates.len()];
     for (gi, g) in graph.groups.iter().enumerate() {
         let (na, nb) = (noise_without(g.a, gi), noise_without(g.b, gi));
@@ -99,19 +118,146 @@ pub fn run(p: &Problem, opts: &Options, prior: Prior, cache: &mut CompatCache) -
     let mut x: Vec<Pose> = p.obs.clone();
     let graph = crate::graph::build(p.catalog, p.scene, &x, &noise, opts.gate_k, cache);
     let mut on = vec![false; graph.candidates.len()];
+    let mut banned = vec![false; graph.candidates.len()];
     let mut iterations = 0;
     let mut settled = false;
     for it in 0..opts.max_cem_iterations {
         iterations += 1;
-        let g = gains(p, &graph, &x, &on, opts);
+        let mut g = gains(p, &graph, &x, &on, opts);
+        for (gk, &b) in g.iter_mut().zip(&banned) {
+            if b {
+                *gk = f64::NEG_INFINITY;
+            }
+        }
         let next = classify(&graph, &g, prior);
+        if trace_enabled() {
+            for (k, c) in graph.candidates.iter().enumerate() {
+                if g[k] > -50.0 || on[k] || next[k] {
+                    eprintln!(
+                        "it {it} cand {k} {:?} gain {:.2} on {} next {}",
+                        c, g[k], on[k], next[k]
+                    );
+                }
+            }
+        }
         if it > 0 && next == on {
             settled = true;
             break;
         }
         on = next;
-        let chosen: Vec<Candidate> = graph.candidates.iter().zip(&on).filter(|(_, &o)| o).map(|(c, _)| *c).collect();
-        m_step(p, &mut x, &chosen, opts.sigma_rel, 30);
+        m_step(p, &mut x, &chosen(&graph, &on), opts.sigma_rel, 30);
+        repair(p, &graph, &mut x, &mut on, &mut banned, opts);
     }
-    CemOutcome { poses: x, graph, on, iterations, settled }
+    CemOutcome {
+        poses: x,
+        graph,
+        on,
+        iterations,
+        settled,
+    }
+}
+
+fn chosen(graph: &Graph, on: &[bool]) -> Vec<Candidate> {
+    graph
+        .candidates
+        .iter()
+        .zip(on)
+        .filter(|(_, &o)| o)
+        .map(|(c, _)| *c)
+        .collect()
+}
+
+/// Relations chosen pair by pair can still contradict across several pairs (a cycle of
+/// parts); the M-step then cannot satisfy them and spreads the disagreement, usually onto
+/// the right relations when two wrong ones outvote them, so residuals do not tell which
+/// is wrong. Leave-one-out does. Since coplanarity is transitive, a wrong contact usually
+/// comes with its implied copies (a screw tip on a plate top and on the cube bottom flush
+/// with it), so the unit removed is a feature's membership: every chosen relation at one
+/// feature end of one part. Among the units around the parts of unsatisfied relations,
+/// remove the one whose removal best explains the observations (lowest M-step cost), ban
+/// its relations from later rounds so CEM cannot flip back, and repeat until the chosen
+/// set holds together.
+fn repair(
+    p: &Problem,
+    graph: &Graph,
+    x: &mut Vec<Pose>,
+    on: &mut [bool],
+    banned: &mut [bool],
+    opts: &Options,
+) {
+    const MAX_UNITS: usize = 24;
+    loop {
+        let unsatisfied: Vec<usize> = (0..on.len())
+            .filter(|&k| {
+                on[k] && p.relation_residual(&graph.candidates[k], x) > opts.inconsistent_mm
+            })
+            .collect();
+        if unsatisfied.is_empty() {
+            return;
+        }
+        let mut parts: Vec<usize> = unsatisfied
+            .iter()
+            .flat_map(|&k| [graph.candidates[k].a, graph.candidates[k].b])
+            .collect();
+        parts.sort_unstable();
+        parts.dedup();
+        // Units: (part, kind, feature) ends of chosen relations touching those parts.
+        let mut units: Vec<(usize, RelationKind, usize)> = Vec::new();
+        for (k, c) in graph.candidates.iter().enumerate() {
+            if !on[k] || !(parts.contains(&c.a) || parts.contains(&c.b)) {
+                continue;
+            }
+            for u in [(c.a, c.kind(), c.pair.fa), (c.b, c.kind(), c.pair.fb)] {
+                if p.var[u.0].is_some() && !units.contains(&u) {
+                    units.push(u);
+                }
+            }
+        }
+        units.truncate(MAX_UNITS);
+        let members = |u: &(usize, RelationKind, usize), on: &[bool]| -> Vec<usize> {
+            graph
+                .candidates
+                .iter()
+                .enumerate()
+                .filter(|(k, c)| {
+                    on[*k]
+                        && c.kind() == u.1
+                        && ((c.a == u.0 && c.pair.fa == u.2) || (c.b == u.0 && c.pair.fb == u.2))
+                })
+                .map(|(k, _)| k)
+                .collect()
+        };
+        let mut best: Option<(Vec<usize>, f64, Vec<Pose>)> = None;
+        for u in &units {
+            let drop = members(u, on);
+            if drop.is_empty() {
+                continue;
+            }
+            for &k in &drop {
+                on[k] = false;
+            }
+            let mut xs = x.clone();
+            let rep = m_step(p, &mut xs, &chosen(graph, on), opts.sigma_rel, 30);
+            for &k in &drop {
+                on[k] = true;
+            }
+            if best.as_ref().is_none_or(|b| rep.cost < b.1) {
+                best = Some((drop, rep.cost, xs));
+            }
+        }
+        let Some((drop, _, xs)) = best else { return };
+        for &k in &drop {
+            if trace_enabled() {
+                eprintln!("repair: dropping and banning {:?}", graph.candidates[k]);
+            }
+            on[k] = false;
+            banned[k] = true;
+        }
+        *x = xs;
+    }
+}
+
+/// Debug trace of the CEM rounds (TEACHCELL_TRACE=1), for development.
+pub(crate) fn trace_enabled() -> bool {
+    std::env::var_os("TEACHCELL_TRACE").is_some()
 }

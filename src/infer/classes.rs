@@ -71,9 +71,25 @@ pub fn spanning(p: &Problem, chosen: &[Candidate]) -> Vec<Candidate> {
                 continue;
             }
             let c = if pr < pm {
-                Candidate { a: pr, b: pm, pair: FeaturePair { kind, fa: fr, fb: fm } }
+                Candidate {
+                    a: pr,
+                    b: pm,
+                    pair: FeaturePair {
+                        kind,
+                        fa: fr,
+                        fb: fm,
+                    },
+                }
             } else {
-                Candidate { a: pm, b: pr, pair: FeaturePair { kind, fa: fm, fb: fr } }
+                Candidate {
+                    a: pm,
+                    b: pr,
+                    pair: FeaturePair {
+                        kind,
+                        fa: fm,
+                        fb: fr,
+                    },
+                }
             };
             out.push(c);
         }
@@ -84,7 +100,9 @@ pub fn spanning(p: &Problem, chosen: &[Candidate]) -> Vec<Candidate> {
 /// Every same-kind feature pair on two parts (not both fixed) whose two-way residual at `x`
 /// is at most `EXACT_MM`.
 pub fn exact_relations(p: &Problem, x: &[Pose]) -> Vec<Candidate> {
-    let world: Vec<WorldFeatures> = (0..p.n()).map(|i| WorldFeatures::new(p.type_of(i), &x[i])).collect();
+    let world: Vec<WorldFeatures> = (0..p.n())
+        .map(|i| WorldFeatures::new(p.type_of(i), &x[i]))
+        .collect();
     let mut out = Vec::new();
     for a in 0..p.n() {
         for b in a + 1..p.n() {

@@ -29,7 +29,10 @@ pub fn classify(graph: &Graph, gains: &[f64], prior: Prior) -> Vec<bool> {
             }
             Prior::Cliques => {
                 for clique in &g.cliques {
-                    let best = clique.iter().copied().max_by(|&i, &j| gains[g.members[i]].total_cmp(&gains[g.members[j]]));
+                    let best = clique
+                        .iter()
+                        .copied()
+                        .max_by(|&i, &j| gains[g.members[i]].total_cmp(&gains[g.members[j]]));
                     if let Some(b) = best {
                         if gains[g.members[b]] > 0.0 {
                             on[g.members[b]] = true;
@@ -38,11 +41,17 @@ pub fn classify(graph: &Graph, gains: &[f64], prior: Prior) -> Vec<bool> {
                 }
             }
             Prior::ExactPair => {
-                let mut pos: Vec<usize> = (0..g.members.len()).filter(|&i| gains[g.members[i]] > 0.0).collect();
+                let mut pos: Vec<usize> = (0..g.members.len())
+                    .filter(|&i| gains[g.members[i]] > 0.0)
+                    .collect();
                 pos.sort_by(|&i, &j| gains[g.members[j]].total_cmp(&gains[g.members[i]]));
                 let w: Vec<f64> = pos.iter().map(|&i| gains[g.members[i]]).collect();
                 let conflict = |x: usize, y: usize| g.contradicts(pos[x], pos[y]);
-                let chosen = if pos.len() <= EXACT_LIMIT { mwis_exact(&w, &conflict) } else { mwis_greedy(&w, &conflict) };
+                let chosen = if pos.len() <= EXACT_LIMIT {
+                    mwis_exact(&w, &conflict)
+                } else {
+                    mwis_greedy(&w, &conflict)
+                };
                 for k in chosen {
                     on[g.members[pos[k]]] = true;
                 }
@@ -75,7 +84,16 @@ fn mwis_exact(w: &[f64], conflict: &dyn Fn(usize, usize) -> bool) -> Vec<usize> 
     let mut best_w: f64 = best.iter().map(|&i| w[i]).sum();
     let mut current = Vec::new();
     #[allow(clippy::too_many_arguments)]
-    fn go(i: usize, cw: f64, w: &[f64], suffix: &[f64], conflict: &dyn Fn(usize, usize) -> bool, current: &mut Vec<usize>, best: &mut Vec<usize>, best_w: &mut f64) {
+    fn go(
+        i: usize,
+        cw: f64,
+        w: &[f64],
+        suffix: &[f64],
+        conflict: &dyn Fn(usize, usize) -> bool,
+        current: &mut Vec<usize>,
+        best: &mut Vec<usize>,
+        best_w: &mut f64,
+    ) {
         if cw + suffix[i] <= *best_w + 1e-12 {
             return;
         }
@@ -91,6 +109,15 @@ fn mwis_exact(w: &[f64], conflict: &dyn Fn(usize, usize) -> bool) -> Vec<usize> 
         }
         go(i + 1, cw, w, suffix, conflict, current, best, best_w);
     }
-    go(0, 0.0, w, &suffix, conflict, &mut current, &mut best, &mut best_w);
+    go(
+        0,
+        0.0,
+        w,
+        &suffix,
+        conflict,
+        &mut current,
+        &mut best,
+        &mut best_w,
+    );
     best
 }

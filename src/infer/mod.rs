@@ -54,6 +54,9 @@ pub struct Options {
     pub sigma_rel: f64,
     pub max_cem_iterations: usize,
     pub max_sqp_iterations: usize,
+    /// After the M-step, a chosen relation with a residual above this (mm) is not being
+    /// satisfied: the chosen set contradicts itself somewhere.
+    pub inconsistent_mm: f64,
 }
 
 impl Default for Options {
@@ -64,9 +67,10 @@ impl Default for Options {
             tau_coplanar: 16.27,
             tau_colinear: 18.47,
             prior_log_odds: 0.0,
-            sigma_rel: 0.05,
+            sigma_rel: 0.01,
             max_cem_iterations: 30,
             max_sqp_iterations: 30,
+            inconsistent_mm: 0.02,
         }
     }
 }
@@ -103,19 +107,34 @@ fn run_ag(p: &Problem, prior: Prior, opts: &Options, cache: &mut CompatCache) ->
     let cem = cem::run(p, opts, prior, cache);
     let mut warnings = Vec::new();
     if !cem.settled {
-        warnings.push(format!("classification still changing after {} CEM rounds", cem.iterations));
+        warnings.push(format!(
+            "classification still changing after {} CEM rounds",
+            cem.iterations
+        ));
     }
-    let mut chosen: Vec<Candidate> =
-        cem.graph.candidates.iter().zip(&cem.on).filter(|(_, &o)| o).map(|(c, _)| *c).collect();
+    let mut chosen: Vec<Candidate> = cem
+        .graph
+        .candidates
+        .iter()
+        .zip(&cem.on)
+        .filter(|(_, &o)| o)
+        .map(|(c, _)| *c)
+        .collect();
     // Drop relations until the rest can hold together exactly.
     loop {
         let cons = spanning(p, &chosen);
         let r = refine(p, &cem.poses, &cons, opts.max_sqp_iterations);
         if r.converged || chosen.is_empty() {
             let exact = exact_relations(p, &r.poses);
-            let max = exact.iter().map(|c| p.relation_residual(c, &r.poses)).fold(0.0, f64::max);
+            let max = exact
+                .iter()
+                .map(|c| p.relation_residual(c, &r.poses))
+                .fold(0.0, f64::max);
             if !r.converged {
-                warnings.push(format!("refinement did not converge (residual {:.3e} mm)", r.max_residual));
+                warnings.push(format!(
+                    "refinement did not converge (residual {:.3e} mm)",
+                    r.max_residual
+                ));
             }
             return Outcome {
                 poses: r.poses,
@@ -159,7 +178,10 @@ fn run_rdv(p: &Problem, opts: &Options) -> Outcome {
     }
     let exact = exact_relations(p, &r.poses);
     let relations = merge(chosen, exact);
-    let max = relations.iter().map(|c| p.relation_residual(c, &r.poses)).fold(0.0, f64::max);
+    let max = relations
+        .iter()
+        .map(|c| p.relation_residual(c, &r.poses))
+        .fold(0.0, f64::max);
     Outcome {
         poses: r.poses,
         relations,
@@ -180,7 +202,13 @@ fn feature_name(p: &Problem, part: usize, kind: RelationKind, f: usize) -> Strin
 }
 
 /// Infer a scene with one method and express the outcome as a result (formats.md §3).
-pub fn infer(catalog: &Catalog, scene: &Scene, method: Method, opts: &Options, cache: &mut CompatCache) -> InferenceResult {
+pub fn infer(
+    catalog: &Catalog,
+    scene: &Scene,
+    method: Method,
+    opts: &Options,
+    cache: &mut CompatCache,
+) -> InferenceResult {
     let start = Instant::now();
     let p = Problem::new(catalog, scene);
     let out = run(&p, method, opts, cache);
@@ -194,15 +222,26 @@ pub fn to_result(p: &Problem, method: Method, out: &Outcome, time_ms: f64) -> In
         .parts
         .iter()
         .zip(&out.poses)
-        .map(|(sp, x)| ResultPart { id: sp.id.clone(), type_name: sp.type_name.clone(), fixed: sp.fixed, world_from_part: *x })
+        .map(|(sp, x)| ResultPart {
+            id: sp.id.clone(),
+            type_name: sp.type_name.clone(),
+            fixed: sp.fixed,
+            world_from_part: *x,
+        })
         .collect();
     let relations = out
         .relations
         .iter()
         .map(|c| RelationRecord {
             kind: c.kind(),
-            a: FeatureRef { part: p.scene.parts[c.a].id.clone(), feature: feature_name(p, c.a, c.kind(), c.pair.fa) },
-            b: FeatureRef { part: p.scene.parts[c.b].id.clone(), feature: feature_name(p, c.b, c.kind(), c.pair.fb) },
+            a: FeatureRef {
+                part: p.scene.parts[c.a].id.clone(),
+                feature: feature_name(p, c.a, c.kind(), c.pair.fa),
+            },
+            b: FeatureRef {
+                part: p.scene.parts[c.b].id.clone(),
+                feature: feature_name(p, c.b, c.kind(), c.pair.fb),
+            },
         })
         .collect();
     InferenceResult {

@@ -8,11 +8,19 @@ use crate::graph::Candidate;
 use nalgebra::{DMatrix, DVector};
 
 pub struct MStepReport {
+    #[allow(dead_code)] // kept for traces and benchmarks
     pub iterations: usize,
     pub cost: f64,
 }
 
-fn add_rows(p: &Problem, c: &Candidate, rows: &[Row], w: f64, h: &mut DMatrix<f64>, g: &mut DVector<f64>) -> f64 {
+fn add_rows(
+    p: &Problem,
+    c: &Candidate,
+    rows: &[Row],
+    w: f64,
+    h: &mut DMatrix<f64>,
+    g: &mut DVector<f64>,
+) -> f64 {
     let (va, vb) = (p.var[c.a], p.var[c.b]);
     let mut cost = 0.0;
     for r in rows {
@@ -51,7 +59,13 @@ fn cost(p: &Problem, x: &[Pose], on: &[Candidate], w: f64, rows: &mut Vec<Row>) 
 }
 
 /// Run LM from `x` with relations `on`; returns the improved poses.
-pub fn m_step(p: &Problem, x: &mut Vec<Pose>, on: &[Candidate], sigma_rel: f64, max_iter: usize) -> MStepReport {
+pub fn m_step(
+    p: &Problem,
+    x: &mut Vec<Pose>,
+    on: &[Candidate],
+    sigma_rel: f64,
+    max_iter: usize,
+) -> MStepReport {
     let n = 6 * p.nvars;
     let w = 1.0 / (sigma_rel * sigma_rel);
     let mut rows = Vec::new();
@@ -59,7 +73,10 @@ pub fn m_step(p: &Problem, x: &mut Vec<Pose>, on: &[Candidate], sigma_rel: f64, 
     let mut current = cost(p, x, on, w, &mut rows);
     let mut iterations = 0;
     if n == 0 {
-        return MStepReport { iterations, cost: current };
+        return MStepReport {
+            iterations,
+            cost: current,
+        };
     }
     let mut h = DMatrix::zeros(n, n);
     let mut g = DVector::zeros(n);
@@ -93,7 +110,10 @@ pub fn m_step(p: &Problem, x: &mut Vec<Pose>, on: &[Candidate], sigma_rel: f64, 
                 lambda = (lambda * 0.3).max(1e-12);
                 improved = true;
                 if gain <= 1e-10 * (1.0 + current) || delta.amax() < 1e-10 {
-                    return MStepReport { iterations, cost: current };
+                    return MStepReport {
+                        iterations,
+                        cost: current,
+                    };
                 }
                 break;
             }
@@ -103,5 +123,8 @@ pub fn m_step(p: &Problem, x: &mut Vec<Pose>, on: &[Candidate], sigma_rel: f64, 
             break;
         }
     }
-    MStepReport { iterations, cost: current }
+    MStepReport {
+        iterations,
+        cost: current,
+    }
 }

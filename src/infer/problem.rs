@@ -41,7 +41,11 @@ impl<'a> Problem<'a> {
             nvars,
             obs: scene.parts.iter().map(|p| p.world_from_part).collect(),
             sigma_t: scene.parts.iter().map(|p| p.sigma_t).collect(),
-            sigma_r: scene.parts.iter().map(|p| p.sigma_r_deg.to_radians()).collect(),
+            sigma_r: scene
+                .parts
+                .iter()
+                .map(|p| p.sigma_r_deg.to_radians())
+                .collect(),
         }
     }
 
@@ -60,21 +64,26 @@ impl<'a> Problem<'a> {
         let phi = so3_log(&(z.rotation.inverse() * x.rotation));
         let dr = phi / self.sigma_r[i];
         let mut j = Matrix6::zeros();
-        j.fixed_view_mut::<3, 3>(0, 0).fill_diagonal(1.0 / self.sigma_t[i]);
-        j.fixed_view_mut::<3, 3>(3, 3).copy_from(&(right_jacobian_inv(&phi) / self.sigma_r[i]));
+        j.fixed_view_mut::<3, 3>(0, 0)
+            .fill_diagonal(1.0 / self.sigma_t[i]);
+        j.fixed_view_mut::<3, 3>(3, 3)
+            .copy_from(&(right_jacobian_inv(&phi) / self.sigma_r[i]));
         (Vector6::new(dt.x, dt.y, dt.z, dr.x, dr.y, dr.z), j)
     }
 
     /// −log p(Z|X) up to a constant, times two.
     pub fn obs_cost(&self, x: &[Pose]) -> f64 {
-        (0..self.n()).filter(|&i| self.var[i].is_some()).map(|i| self.obs_residual(i, &x[i]).0.norm_squared()).sum()
+        (0..self.n())
+            .filter(|&i| self.var[i].is_some())
+            .map(|i| self.obs_residual(i, &x[i]).0.norm_squared())
+            .sum()
     }
 
     /// Gauss–Newton Hessian (dense) and gradient of the observation term.
     pub fn obs_normal_equations(&self, x: &[Pose], h: &mut DMatrix<f64>, g: &mut DVector<f64>) {
-        for i in 0..self.n() {
+        for (i, xi) in x.iter().enumerate() {
             if let Some(v) = self.var[i] {
-                let (r, j) = self.obs_residual(i, &x[i]);
+                let (r, j) = self.obs_residual(i, xi);
                 let jt = j.transpose();
                 let o = 6 * v;
                 let mut hb = h.fixed_view_mut::<6, 6>(o, o);
@@ -87,7 +96,14 @@ impl<'a> Problem<'a> {
 
     /// Sample rows of both directions of a candidate at poses x.
     pub fn relation_rows(&self, c: &Candidate, x: &[Pose], out: &mut Vec<Row>) {
-        relation_rows_both(c.pair, self.type_of(c.a), &x[c.a], self.type_of(c.b), &x[c.b], out);
+        relation_rows_both(
+            c.pair,
+            self.type_of(c.a),
+            &x[c.a],
+            self.type_of(c.b),
+            &x[c.b],
+            out,
+        );
     }
 
     /// Apply a step δ (6 per variable) to all poses.
@@ -102,7 +118,13 @@ impl<'a> Problem<'a> {
     }
 
     pub fn relation_residual(&self, c: &Candidate, x: &[Pose]) -> f64 {
-        crate::geometry::relation_residual(c.pair, self.type_of(c.a), &x[c.a], self.type_of(c.b), &x[c.b])
+        crate::geometry::relation_residual(
+            c.pair,
+            self.type_of(c.a),
+            &x[c.a],
+            self.type_of(c.b),
+            &x[c.b],
+        )
     }
 }
 

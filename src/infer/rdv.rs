@@ -28,13 +28,35 @@ pub fn decide(p: &Problem, opts: &Options) -> (Vec<Pose>, Vec<Candidate>) {
                 for fk in 0..wk.count(kind) {
                     for fj in 0..wj.count(kind) {
                         let (a, b, pair) = if j < k {
-                            (j, k, FeaturePair { kind, fa: fj, fb: fk })
+                            (
+                                j,
+                                k,
+                                FeaturePair {
+                                    kind,
+                                    fa: fj,
+                                    fb: fk,
+                                },
+                            )
                         } else {
-                            (k, j, FeaturePair { kind, fa: fk, fb: fj })
+                            (
+                                k,
+                                j,
+                                FeaturePair {
+                                    kind,
+                                    fa: fk,
+                                    fb: fj,
+                                },
+                            )
                         };
-                        let (wa, na, wb, nb) = if j < k { (&wj, &nj, &wk, &nk) } else { (&wk, &nk, &wj, &nj) };
+                        let (wa, na, wb, nb) = if j < k {
+                            (&wj, &nj, &wk, &nk)
+                        } else {
+                            (&wk, &nk, &wj, &nj)
+                        };
                         let e = pair_errors(wa, wb, pair);
-                        if e.mahalanobis2(wa, na, wb, nb, kind) < tau(opts, kind) + 2.0 * opts.prior_log_odds {
+                        if e.mahalanobis2(wa, na, wb, nb, kind)
+                            < tau(opts, kind) + 2.0 * opts.prior_log_odds
+                        {
                             mine.push(Candidate { a, b, pair });
                         }
                     }

@@ -14,7 +14,9 @@ use super::problem::Problem;
 use crate::geometry::{Pose, RelationKind, Row};
 use crate::graph::Candidate;
 use clarabel::algebra::CscMatrix;
-use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
+use clarabel::solver::{
+    DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
+};
 use nalgebra::{DMatrix, DVector};
 
 /// A relation's residual below this (mm) counts as exact.
@@ -40,7 +42,10 @@ struct Linearised {
 }
 
 fn compress(p: &Problem, x: &[Pose], cons: &[Candidate]) -> Linearised {
-    let mut out = Linearised { rows: Vec::new(), f: Vec::new() };
+    let mut out = Linearised {
+        rows: Vec::new(),
+        f: Vec::new(),
+    };
     let mut rows: Vec<Row> = Vec::new();
     for c in cons {
         rows.clear();
@@ -95,7 +100,11 @@ fn compress(p: &Problem, x: &[Pose], cons: &[Candidate]) -> Linearised {
 }
 
 fn csc(m: usize, n: usize, trip: &[(usize, usize, f64)]) -> CscMatrix<f64> {
-    let (i, j, v) = (trip.iter().map(|t| t.0).collect(), trip.iter().map(|t| t.1).collect(), trip.iter().map(|t| t.2).collect());
+    let (i, j, v) = (
+        trip.iter().map(|t| t.0).collect(),
+        trip.iter().map(|t| t.1).collect(),
+        trip.iter().map(|t| t.2).collect(),
+    );
     CscMatrix::new_from_triplets(m, n, i, j, v)
 }
 
@@ -137,16 +146,26 @@ pub fn refine(p: &Problem, x0: &[Pose], cons: &[Candidate], max_iter: usize) -> 
     let mut iterations = 0;
     if n == 0 || cons.is_empty() {
         // Nothing constrains the free parts: the observations are the optimum.
-        for i in 0..p.n() {
+        for (i, xi) in x.iter_mut().enumerate() {
             if p.var[i].is_some() {
-                x[i] = p.obs[i];
+                *xi = p.obs[i];
             }
         }
         let res = residuals(p, &x, cons);
         let max = res.iter().cloned().fold(0.0, f64::max);
-        return Refined { poses: x, converged: max <= EXACT_MM, max_residual: max, iterations, residuals: res };
+        return Refined {
+            poses: x,
+            converged: max <= EXACT_MM,
+            max_residual: max,
+            iterations,
+            residuals: res,
+        };
     }
-    let settings = DefaultSettingsBuilder::default().verbose(false).max_iter(100).build().expect("valid clarabel settings");
+    let settings = DefaultSettingsBuilder::default()
+        .verbose(false)
+        .max_iter(100)
+        .build()
+        .expect("valid clarabel settings");
     let mut last_step = f64::INFINITY;
     for _ in 0..max_iter {
         iterations += 1;
@@ -176,7 +195,9 @@ pub fn refine(p: &Problem, x0: &[Pose], cons: &[Candidate], max_iter: usize) -> 
             Ok(mut solver) => {
                 solver.solve();
                 match solver.solution.status {
-                    SolverStatus::Solved | SolverStatus::AlmostSolved => DVector::from_vec(solver.solution.x.clone()),
+                    SolverStatus::Solved | SolverStatus::AlmostSolved => {
+                        DVector::from_vec(solver.solution.x.clone())
+                    }
                     _ => dc.clone(),
                 }
             }
@@ -196,7 +217,10 @@ pub fn refine(p: &Problem, x0: &[Pose], cons: &[Candidate], max_iter: usize) -> 
         let trial = p.retract_all(&x, &dc);
         let (before, after) = (
             residuals(p, &x, cons).iter().cloned().fold(0.0, f64::max),
-            residuals(p, &trial, cons).iter().cloned().fold(0.0, f64::max),
+            residuals(p, &trial, cons)
+                .iter()
+                .cloned()
+                .fold(0.0, f64::max),
         );
         if after < before {
             x = trial;
@@ -207,5 +231,11 @@ pub fn refine(p: &Problem, x0: &[Pose], cons: &[Candidate], max_iter: usize) -> 
     let res = residuals(p, &x, cons);
     let max = res.iter().cloned().fold(0.0, f64::max);
     let _ = last_step;
-    Refined { poses: x, converged: max <= EXACT_MM, max_residual: max, iterations, residuals: res }
+    Refined {
+        poses: x,
+        converged: max <= EXACT_MM,
+        max_residual: max,
+        iterations,
+        residuals: res,
+    }
 }

@@ -1,24 +1,456 @@
-//! Scene and result JSON (placeholder until the reader lands).
-use super::{InferenceResult, Scene};
+//! Scene (formats.md §2) and result (§3) JSON: readers that validate every rule and name the
+//! offending field path, and writers whose output the readers take back bit for bit.
+//!
+//! Reading goes through `serde_json::Value` (built with `float_roundtrip`, without which
+//! shortest-form numbers do not always read back to the same f64); the writers are in
+//! `write`.
+
+mod write;
+
+pub use write::{write_result, write_scene};
+
+use std::collections::HashMap;
+use std::fmt;
+
+use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
+use serde_json::Value;
+
+use super::{
+    FeatureRef, InferenceResult, RelationKind, RelationRecord, ResultPart, Scene, ScenePart,
+    DEFAULT_SIGMA_R_DEG, DEFAULT_SIGMA_T_MM,
+};
 use crate::catalog::Catalog;
 
-#[derive(Debug, thiserror::Error)]
-#[error("{file}: {path}: {message}")]
+pub const SCENE_FORMAT: &str = "teachcell.scene/1";
+pub const RESULT_FORMAT: &str = "teachcell.result/1";
+
+/// Tolerance on the norm of a quaternion (formats.md §0).
+const UNIT_TOL: f64 = 1e-6;
+
+/// One problem with a scene or result file. Displayed as `{file}: {path}: {message}`; JSON
+/// syntax errors have no path but a position: `{file}:{line}:{column}: {message}`.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{file}{}: {}{message}", fmt_pos(.line, .column), fmt_path(.path))]
 pub struct SceneError {
     pub file: String,
+    /// Field path counted from 0, e.g. `parts[3].observed.q`; empty for syntax errors.
     pub path: String,
     pub message: String,
+    /// 1-based position, known only for JSON syntax errors.
+    pub line: Option<usize>,
+    pub column: Option<usize>,
 }
 
-pub fn parse_scene(_text: &str, file: &str, _catalog: &Catalog) -> Result<Scene, SceneError> {
-    Err(SceneError { file: file.into(), path: String::new(), message: "not implemented".into() })
+fn fmt_pos(line: &Option<usize>, column: &Option<usize>) -> String {
+    match (line, column) {
+        (Some(l), Some(c)) => format!(":{l}:{c}"),
+        (Some(l), None) => format!(":{l}"),
+        _ => String::new(),
+    }
 }
-pub fn parse_result(_text: &str, file: &str) -> Result<InferenceResult, SceneError> {
-    Err(SceneError { file: file.into(), path: String::new(), message: "not implemented".into() })
+
+fn fmt_path(path: &str) -> String {
+    if path.is_empty() {
+        String::new()
+    } else {
+        format!("{path}: ")
+    }
 }
-pub fn write_scene(_scene: &Scene) -> String {
-    String::new()
+
+/// Reads a scene against `catalog`, filling absent sigmas with the crate defaults.
+pub fn parse_scene(text: &str, file: &str, catalog: &Catalog) -> Result<Scene, SceneError> {
+    parse_scene_with_defaults(text, file, catalog, DEFAULT_SIGMA_T_MM, DEFAULT_SIGMA_R_DEG)
 }
-pub fn write_result(_r: &InferenceResult) -> String {
-    String::new()
+
+/// As [`parse_scene`], for commands told other default sigmas (§2): an absent `sigma_t` or
+/// `sigma_r` takes the given value. Fixed parts carry no sigmas in the file and get these.
+pub fn parse_scene_with_defaults(
+    text: &str,
+    file: &str,
+    catalog: &Catalog,
+    default_sigma_t: f64,
+    default_sigma_r_deg: f64,
+) -> Result<Scene, SceneError> {
+    let cx = Cx { file };
+    let root_value = cx.parse_json(text)?;
+    let root = Node {
+        value: &root_value,
+        path: String::new(),
+    };
+    cx.format(&root, SCENE_FORMAT)?;
+    let mut parts = Vec::new();
+    let mut ids = Ids::default();
+    for node in cx.array(&cx.req(&root, "parts")?)? {
+        cx.object(&node)?;
+        let id = cx.id(&node, &mut ids)?;
+        let type_node = cx.req(&node, "type")?;
+        let type_name = cx.name(&type_node)?;
+        let Some(type_index) = catalog.type_index(&type_name) else {
+            return cx.fail(
+                &type_node,
+                format!("unknown part type \"{type_name}\" (not in the catalogue)"),
+            );
+        };
+        let fixed = cx.fixed(&node)?;
+        let (world_from_part, sigma_t, sigma_r_deg) = if fixed {
+            let pose = cx.pose(&cx.req(&node, "pose")?)?;
+            (pose, default_sigma_t, default_sigma_r_deg)
+        } else {
+            let pose = cx.pose(&cx.req(&node, "observed")?)?;
+            let sigma_t = match cx.field(&node, "sigma_t")? {
+                Some(n) => cx.positive(&n)?,
+                None => default_sigma_t,
+            };
+            let sigma_r = match cx.field(&node, "sigma_r")? {
+                Some(n) => cx.positive(&n)?,
+                None => default_sigma_r_deg,
+            };
+            (pose, sigma_t, sigma_r)
+        };
+        let truth = match cx.field(&node, "truth")? {
+            Some(n) => Some(cx.pose(&n)?),
+            None => None,
+        };
+        parts.push(ScenePart {
+            id,
+            type_name,
+            type_index,
+            fixed,
+            world_from_part,
+            sigma_t,
+            sigma_r_deg,
+            truth,
+        });
+    }
+    Ok(Scene { parts })
+}
+
+/// Reads a result file. Types cannot be checked without a catalogue; relations are checked
+/// against the result's own parts (§3: two different parts, at least one not fixed).
+pub fn parse_result(text: &str, file: &str) -> Result<InferenceResult, SceneError> {
+    let cx = Cx { file };
+    let root_value = cx.parse_json(text)?;
+    let root = Node {
+        value: &root_value,
+        path: String::new(),
+    };
+    cx.format(&root, RESULT_FORMAT)?;
+    let method = cx.string(&cx.req(&root, "method")?)?.to_string();
+
+    let mut parts = Vec::new();
+    let mut ids = Ids::default();
+    for node in cx.array(&cx.req(&root, "parts")?)? {
+        cx.object(&node)?;
+        let id = cx.id(&node, &mut ids)?;
+        let type_name = cx.name(&cx.req(&node, "type")?)?;
+        let fixed = cx.fixed(&node)?;
+        let world_from_part = cx.pose(&cx.req(&node, "pose")?)?;
+        parts.push(ResultPart {
+            id,
+            type_name,
+            fixed,
+            world_from_part,
+        });
+    }
+    let fixed_of: HashMap<&str, bool> = parts.iter().map(|p| (p.id.as_str(), p.fixed)).collect();
+
+    let mut relations = Vec::new();
+    for node in cx.array(&cx.req(&root, "relations")?)? {
+        cx.object(&node)?;
+        let kind_node = cx.req(&node, "kind")?;
+        let kind = match cx.string(&kind_node)? {
+            "coplanar" => RelationKind::Coplanar,
+            "colinear" => RelationKind::Colinear,
+            other => {
+                return cx.fail(
+                    &kind_node,
+                    format!(
+                        "unknown relation kind \"{other}\" (expected \"coplanar\" or \"colinear\")"
+                    ),
+                )
+            }
+        };
+        let (a, a_fixed) = cx.feature_ref(&cx.req(&node, "a")?, &fixed_of)?;
+        let b_node = cx.req(&node, "b")?;
+        let (b, b_fixed) = cx.feature_ref(&b_node, &fixed_of)?;
+        if a.part == b.part {
+            return cx.err(
+                &format!("{}.part", b_node.path),
+                "a relation joins two different parts",
+            );
+        }
+        if a_fixed && b_fixed {
+            return cx.fail(
+                &node,
+                "a relation needs at least one part that is not fixed",
+            );
+        }
+        relations.push(RelationRecord { kind, a, b });
+    }
+
+    let residual_node = cx.req(&root, "max_relation_residual")?;
+    let max_relation_residual = cx.non_negative(&residual_node)?;
+    let converged = cx.boolean(&cx.req(&root, "converged")?)?;
+    let warnings = cx
+        .array(&cx.req(&root, "warnings")?)?
+        .iter()
+        .map(|w| cx.string(w).map(str::to_string))
+        .collect::<Result<Vec<_>, _>>()?;
+    let iterations_node = cx.req(&root, "iterations")?;
+    let iterations = match iterations_node.value.as_u64().map(usize::try_from) {
+        Some(Ok(n)) => n,
+        _ => {
+            return cx.fail(
+                &iterations_node,
+                format!(
+                    "expected a non-negative integer, found {}",
+                    describe(iterations_node.value)
+                ),
+            )
+        }
+    };
+    let time_ms = cx.non_negative(&cx.req(&root, "time_ms")?)?;
+
+    Ok(InferenceResult {
+        method,
+        parts,
+        relations,
+        max_relation_residual,
+        converged,
+        warnings,
+        iterations,
+        time_ms,
+    })
+}
+
+struct Node<'a> {
+    value: &'a Value,
+    path: String,
+}
+
+struct Cx<'f> {
+    file: &'f str,
+}
+
+type Res<T> = Result<T, SceneError>;
+
+/// Part ids seen so far, with the path of their first occurrence.
+#[derive(Default)]
+struct Ids(HashMap<String, String>);
+
+fn describe(v: &Value) -> String {
+    let kind = match v {
+        Value::Null => "null",
+        Value::Bool(_) => "a boolean",
+        Value::Number(n) => return format!("the number {n}"),
+        Value::String(_) => "a string",
+        Value::Array(_) => "an array",
+        Value::Object(_) => "an object",
+    };
+    kind.to_string()
+}
+
+impl Cx<'_> {
+    fn err<T>(&self, path: &str, message: impl fmt::Display) -> Res<T> {
+        Err(SceneError {
+            file: self.file.to_string(),
+            path: path.to_string(),
+            message: message.to_string(),
+            line: None,
+            column: None,
+        })
+    }
+
+    fn fail<T>(&self, node: &Node, message: impl fmt::Display) -> Res<T> {
+        self.err(&node.path, message)
+    }
+
+    fn parse_json(&self, text: &str) -> Res<Value> {
+        serde_json::from_str(text).map_err(|e| {
+            // serde_json appends the position to its message; it goes into the fields instead.
+            let full = e.to_string();
+            let suffix = format!(" at line {} column {}", e.line(), e.column());
+            let message = full.strip_suffix(&suffix).unwrap_or(&full);
+            SceneError {
+                file: self.file.to_string(),
+                path: String::new(),
+                message: format!("JSON syntax error: {message}"),
+                line: Some(e.line()),
+                column: Some(e.column()),
+            }
+        })
+    }
+
+    fn object<'a>(&self, node: &Node<'a>) -> Res<&'a serde_json::Map<String, Value>> {
+        match node.value {
+            Value::Object(m) => Ok(m),
+            v => self.fail(node, format!("expected an object, found {}", describe(v))),
+        }
+    }
+
+    fn field<'a>(&self, parent: &Node<'a>, key: &str) -> Res<Option<Node<'a>>> {
+        let map = self.object(parent)?;
+        Ok(map.get(key).map(|value| Node {
+            value,
+            path: join(&parent.path, key),
+        }))
+    }
+
+    fn req<'a>(&self, parent: &Node<'a>, key: &str) -> Res<Node<'a>> {
+        match self.field(parent, key)? {
+            Some(n) => Ok(n),
+            None => self.err(&join(&parent.path, key), "missing required field"),
+        }
+    }
+
+    fn array<'a>(&self, node: &Node<'a>) -> Res<Vec<Node<'a>>> {
+        match node.value {
+            Value::Array(items) => Ok(items
+                .iter()
+                .enumerate()
+                .map(|(i, value)| Node {
+                    value,
+                    path: format!("{}[{i}]", node.path),
+                })
+                .collect()),
+            v => self.fail(node, format!("expected an array, found {}", describe(v))),
+        }
+    }
+
+    fn string<'a>(&self, node: &Node<'a>) -> Res<&'a str> {
+        match node.value {
+            Value::String(s) => Ok(s),
+            v => self.fail(node, format!("expected a string, found {}", describe(v))),
+        }
+    }
+
+    fn name(&self, node: &Node) -> Res<String> {
+        let s = self.string(node)?;
+        if s.is_empty() {
+            return self.fail(node, "must not be empty");
+        }
+        Ok(s.to_string())
+    }
+
+    fn boolean(&self, node: &Node) -> Res<bool> {
+        match node.value {
+            Value::Bool(b) => Ok(*b),
+            v => self.fail(node, format!("expected a boolean, found {}", describe(v))),
+        }
+    }
+
+    fn number(&self, node: &Node) -> Res<f64> {
+        match node.value.as_f64() {
+            Some(v) if v.is_finite() => Ok(v),
+            Some(v) => self.fail(node, format!("expected a finite number, found {v}")),
+            None => self.fail(
+                node,
+                format!("expected a number, found {}", describe(node.value)),
+            ),
+        }
+    }
+
+    fn positive(&self, node: &Node) -> Res<f64> {
+        let v = self.number(node)?;
+        if v <= 0.0 {
+            return self.fail(node, format!("must be positive, found {v}"));
+        }
+        Ok(v)
+    }
+
+    fn non_negative(&self, node: &Node) -> Res<f64> {
+        let v = self.number(node)?;
+        if v < 0.0 {
+            return self.fail(node, format!("must not be negative, found {v}"));
+        }
+        Ok(v)
+    }
+
+    fn numbers<const N: usize>(&self, node: &Node) -> Res<[f64; N]> {
+        let items = self.array(node)?;
+        if items.len() != N {
+            return self.fail(node, format!("expected {N} numbers, found {}", items.len()));
+        }
+        let mut out = [0.0; N];
+        for (o, item) in out.iter_mut().zip(&items) {
+            *o = self.number(item)?;
+        }
+        Ok(out)
+    }
+
+    fn format(&self, root: &Node, expected: &str) -> Res<()> {
+        self.object(root)?;
+        let node = self.req(root, "format")?;
+        let f = self.string(&node)?;
+        if f != expected {
+            return self.fail(&node, format!("expected \"{expected}\", found \"{f}\""));
+        }
+        Ok(())
+    }
+
+    fn id(&self, part: &Node, ids: &mut Ids) -> Res<String> {
+        let node = self.req(part, "id")?;
+        let id = self.name(&node)?;
+        if let Some(first) = ids.0.get(&id) {
+            return self.fail(
+                &node,
+                format!("duplicate part id \"{id}\" (first at {first})"),
+            );
+        }
+        ids.0.insert(id.clone(), node.path.clone());
+        Ok(id)
+    }
+
+    fn fixed(&self, part: &Node) -> Res<bool> {
+        match self.field(part, "fixed")? {
+            Some(n) => self.boolean(&n),
+            None => Ok(false),
+        }
+    }
+
+    /// `{t, q}` with q = [w, x, y, z] kept as written: the tolerance check replaces
+    /// normalising, so what was validated is exactly what is used.
+    fn pose(&self, node: &Node) -> Res<Isometry3<f64>> {
+        self.object(node)?;
+        let [tx, ty, tz] = self.numbers::<3>(&self.req(node, "t")?)?;
+        let q_node = self.req(node, "q")?;
+        let [w, x, y, z] = self.numbers::<4>(&q_node)?;
+        let q = Quaternion::new(w, x, y, z);
+        let norm = q.norm();
+        if (norm - 1.0).abs() > UNIT_TOL {
+            return self.fail(
+                &q_node,
+                format!(
+                    "quaternion must be unit (norm within {UNIT_TOL:e} of 1), found norm {norm}"
+                ),
+            );
+        }
+        Ok(Isometry3::from_parts(
+            Translation3::new(tx, ty, tz),
+            UnitQuaternion::new_unchecked(q),
+        ))
+    }
+
+    /// A relation end `{part, feature}`, with whether its part is fixed.
+    fn feature_ref(&self, node: &Node, fixed_of: &HashMap<&str, bool>) -> Res<(FeatureRef, bool)> {
+        self.object(node)?;
+        let part_node = self.req(node, "part")?;
+        let part = self.name(&part_node)?;
+        let Some(&fixed) = fixed_of.get(part.as_str()) else {
+            return self.fail(
+                &part_node,
+                format!("unknown part id \"{part}\" (not in parts)"),
+            );
+        };
+        let feature = self.name(&self.req(node, "feature")?)?;
+        Ok((FeatureRef { part, feature }, fixed))
+    }
+}
+
+fn join(parent: &str, key: &str) -> String {
+    if parent.is_empty() {
+        key.to_string()
+    } else {
+        format!("{parent}.{key}")
+    }
 }

@@ -36,7 +36,6 @@ pub struct ScenePart {
     pub truth: Option<Isometry3<f64>>,
 }
 
-
 /// One end of a relation in a result: a named feature on a part, by id.
 #[derive(Debug, Clone, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub struct FeatureRef {

@@ -1,0 +1,54 @@
+use teachcell::catalog::parse_catalog;
+use teachcell::eval::{noise::observe, paper::truth_relations, tasks::paper_tasks};
+use teachcell::graph::CompatCache;
+use teachcell::infer::{run, Method, Options, Prior, Problem};
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let ti: usize = args[1].parse().unwrap();
+    let lvl: f64 = args[2].parse().unwrap();
+    let seed: u64 = args[3].parse().unwrap();
+    let cat = parse_catalog(
+        &std::fs::read_to_string("config/parts.toml").unwrap(),
+        "parts",
+    )
+    .unwrap();
+    let tasks = paper_tasks(&cat).unwrap();
+    let s = observe(&tasks[ti].scene, lvl, lvl, seed);
+    let p = Problem::new(&cat, &s);
+    let truth = truth_relations(&p, &s);
+    let name = |c: &teachcell::graph::Candidate| {
+        let (ta, tb) = (p.type_of(c.a), p.type_of(c.b));
+        let (fa, fb) = match c.kind() {
+            teachcell::geometry::RelationKind::Coplanar => {
+                (&ta.planes[c.pair.fa].name, &tb.planes[c.pair.fb].name)
+            }
+            _ => (&ta.axes[c.pair.fa].name, &tb.axes[c.pair.fb].name),
+        };
+        format!(
+            "{} {}.{} ~ {}.{}",
+            c.kind().as_str(),
+            s.parts[c.a].id,
+            fa,
+            s.parts[c.b].id,
+            fb
+        )
+    };
+    let mut cache = CompatCache::new();
+    for m in [Method::Ag(Prior::ExactPair), Method::Rdv] {
+        let o = run(&p, m, &Options::default(), &mut cache);
+        println!(
+            "== {:?} converged {} iters {} warnings {:?}",
+            m, o.converged, o.iterations, o.warnings
+        );
+        for c in &truth {
+            if !o.relations.contains(c) {
+                println!("  MISSED {}", name(c));
+            }
+        }
+        for c in &o.relations {
+            if !truth.contains(c) {
+                println!("  FALSE  {}", name(c));
+            }
+        }
+    }
+}

@@ -1,0 +1,344 @@
+//! Catalogue reader against formats.md §1: a valid catalogue reads with the right values, and
+//! every kind of bad input is rejected with one error naming file, field path and line.
+
+use std::path::PathBuf;
+
+use nalgebra::{Isometry3, Vector3};
+use proptest::prelude::*;
+use teachcell::catalog::{parse_catalog, Catalog, CatalogError, ShapeKind};
+
+fn data(name: &str) -> (String, String) {
+    let path: PathBuf = [env!("CARGO_MANIFEST_DIR"), "tests", "data", "formats", name]
+        .iter()
+        .collect();
+    let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    (text, name.to_string())
+}
+
+fn load(name: &str) -> Result<Catalog, CatalogError> {
+    let (text, file) = data(name);
+    parse_catalog(&text, &file)
+}
+
+/// Reads a bad file and checks the one error it must give.
+fn expect_err(name: &str, path: &str, line: Option<usize>, needle: &str) -> CatalogError {
+    let file = format!("bad/{name}");
+    let err = match load(&file) {
+        Ok(_) => panic!("{file} was accepted"),
+        Err(e) => e,
+    };
+    let shown = err.to_string();
+    assert_eq!(err.file, file, "{shown}");
+    assert_eq!(err.path, path, "{shown}");
+    assert_eq!(err.line, line, "{shown}");
+    assert!(shown.starts_with(&file), "{shown}");
+    if let Some(l) = line {
+        assert!(shown.starts_with(&format!("{file}:{l}: ")), "{shown}");
+    }
+    if !path.is_empty() {
+        assert!(shown.contains(&format!(": {path}: ")), "{shown}");
+    }
+    assert!(shown.contains(needle), "{shown:?} lacks {needle:?}");
+    err
+}
+
+#[test]
+fn valid_catalogue_reads_with_right_values() {
+    let cat = load("catalog.toml").unwrap();
+    assert_eq!(cat.types.len(), 3);
+    assert_eq!(cat.type_index("cube"), Some(1));
+    assert_eq!(cat.type_index("nothing"), None);
+
+    let plate = &cat.types[0];
+    assert_eq!(plate.name, "baseplate");
+    assert_eq!(plate.color, [90, 90, 90]);
+    assert_eq!(plate.mass_kg, None);
+    assert_eq!(
+        plate.shapes[0].kind,
+        ShapeKind::Box {
+            size: Vector3::new(200.0, 200.0, 10.0)
+        }
+    );
+    assert_eq!(
+        plate.shapes[0].part_from_shape.translation.vector,
+        Vector3::new(0.0, 0.0, -5.0)
+    );
+    assert!(plate.axes.is_empty() && plate.grasps.is_empty() && plate.symmetries.is_empty());
+
+    let cube = &cat.types[1];
+    assert_eq!(cube.color, [200, 40, 30]);
+    assert_eq!(cube.mass_kg, Some(0.02));
+    assert_eq!(cube.shapes[0].part_from_shape, Isometry3::identity());
+    assert_eq!(cube.planes.len(), 2);
+    assert_eq!(cube.planes[0].name, "top");
+    assert_eq!(cube.planes[0].offset(), -15.0);
+    assert_eq!(cube.planes[1].name, "bottom");
+    assert_eq!(
+        cube.planes[1].normal.into_inner(),
+        Vector3::new(0.0, 0.0, -1.0)
+    );
+    assert_eq!(cube.planes[1].samples.len(), 3);
+    assert_eq!(
+        cube.planes[1].samples[2].coords,
+        Vector3::new(13.0, 13.0, -15.0)
+    );
+    assert_eq!(cube.axes[0].name, "hole_z");
+    assert_eq!(cube.axes[0].samples.len(), 2);
+    assert_eq!(cube.grasps[0].name, "pinch_top");
+    assert_eq!(cube.grasps[0].width, 30.0);
+    let q = cube.grasps[0].part_from_tcp.rotation.quaternion();
+    assert_eq!([q.w, q.i, q.j, q.k], [0.0, 1.0, 0.0, 0.0]);
+    assert_eq!(cube.symmetries[0].order, 4);
+    assert_eq!(cube.symmetries[0].axis.into_inner(), Vector3::z());
+
+    let screw = &cat.types[2];
+    assert_eq!(
+        screw.shapes[0].kind,
+        ShapeKind::Cylinder {
+            radius: 2.5,
+            length: 40.0
+        }
+    );
+    let q = screw.shapes[0].part_from_shape.rotation.quaternion();
+    assert_eq!(q.w, std::f64::consts::FRAC_1_SQRT_2);
+    assert_eq!(q.i, std::f64::consts::FRAC_1_SQRT_2);
+    assert_eq!(
+        screw.axes[0].direction.into_inner(),
+        Vector3::new(0.0, 0.0, -1.0)
+    );
+    assert_eq!(screw.symmetries[0].order, 0);
+}
+
+#[test]
+fn quaternion_within_tolerance_is_kept_as_written() {
+    let (text, file) = data("catalog.toml");
+    // Norm 1 + 5e-7: inside the 1e-6 tolerance, so accepted, and not renormalised.
+    let text = text.replace("q = [0, 1, 0, 0]", "q = [0, 1, 0.001, 0]");
+    let cat = parse_catalog(&text, &file).unwrap();
+    let q = cat.types[1].grasps[0].part_from_tcp.rotation.quaternion();
+    assert_eq!([q.w, q.i, q.j, q.k], [0.0, 1.0, 0.001, 0.0]);
+}
+
+#[test]
+fn error_deep_in_the_file_names_the_exact_element() {
+    let (text, file) = data("catalog.toml");
+    let line = 1 + text.lines().position(|l| l == "  [13, 13, -15],").unwrap();
+    let text = text.replace("  [13, 13, -15],", "  [13, 13, -14],");
+    let err = parse_catalog(&text, &file).unwrap_err();
+    assert_eq!(err.path, "part[1].plane[1].samples[2]");
+    assert_eq!(err.line, Some(line));
+    assert!(err.to_string().starts_with(&format!(
+        "catalog.toml:{line}: part[1].plane[1].samples[2]: "
+    )));
+}
+
+#[test]
+fn bad_toml_syntax() {
+    let e = expect_err("syntax.toml", "", Some(9), "TOML syntax error");
+    assert!(!e.to_string().contains(": : "), "{e}");
+}
+
+#[test]
+fn wrong_format_string() {
+    expect_err("bad_format.toml", "format", Some(1), "teachcell.catalog/1");
+}
+
+#[test]
+fn missing_field_points_at_its_table() {
+    expect_err(
+        "missing_field.toml",
+        "part[0].plane[0].normal",
+        Some(11),
+        "missing",
+    );
+}
+
+#[test]
+fn wrong_type() {
+    expect_err(
+        "wrong_type.toml",
+        "part[0].plane[0].point",
+        Some(14),
+        "expected an array, found a string",
+    );
+}
+
+#[test]
+fn non_unit_quaternion() {
+    expect_err(
+        "nonunit_quat.toml",
+        "part[0].shape[0].pose.q",
+        Some(10),
+        "unit",
+    );
+}
+
+#[test]
+fn nan_is_rejected() {
+    expect_err("nan.toml", "part[0].shape[0].size[1]", Some(9), "finite");
+}
+
+#[test]
+fn inf_is_rejected() {
+    expect_err("inf.toml", "part[0].plane[0].point[2]", Some(14), "finite");
+}
+
+#[test]
+fn sample_off_its_plane() {
+    expect_err(
+        "off_plane.toml",
+        "part[0].plane[0].samples[1]",
+        Some(17),
+        "off its plane",
+    );
+}
+
+#[test]
+fn sample_off_its_axis() {
+    expect_err(
+        "off_axis.toml",
+        "part[0].axis[0].samples[1]",
+        Some(27),
+        "off its axis",
+    );
+}
+
+#[test]
+fn collinear_plane_samples() {
+    expect_err(
+        "collinear.toml",
+        "part[0].plane[0].samples",
+        Some(15),
+        "collinear",
+    );
+}
+
+#[test]
+fn too_few_plane_samples() {
+    expect_err(
+        "too_few_samples.toml",
+        "part[0].plane[0].samples",
+        Some(15),
+        "at least 3",
+    );
+}
+
+#[test]
+fn axis_samples_not_distinct() {
+    expect_err(
+        "axis_not_distinct.toml",
+        "part[0].axis[0].samples",
+        Some(25),
+        "distinct",
+    );
+}
+
+#[test]
+fn duplicate_feature_name_across_planes_and_axes() {
+    expect_err(
+        "dup_feature.toml",
+        "part[0].axis[0].name",
+        Some(22),
+        "duplicate feature name \"top\"",
+    );
+}
+
+#[test]
+fn duplicate_part_type() {
+    expect_err(
+        "dup_type.toml",
+        "part[1].type",
+        Some(31),
+        "duplicate part type \"cube\"",
+    );
+}
+
+#[test]
+fn non_unit_normal() {
+    expect_err(
+        "nonunit_normal.toml",
+        "part[0].plane[0].normal",
+        Some(13),
+        "unit",
+    );
+}
+
+#[test]
+fn colour_out_of_range() {
+    expect_err("color_range.toml", "part[0].color[2]", Some(5), "0 to 255");
+}
+
+#[test]
+fn unknown_shape_kind() {
+    expect_err(
+        "bad_shape_kind.toml",
+        "part[0].shape[0].kind",
+        Some(8),
+        "sphere",
+    );
+}
+
+#[test]
+fn duplicate_grasp_name_and_bad_symmetry_order() {
+    let (text, file) = data("catalog.toml");
+    let grasp = "[[part.grasp]]\nname = \"pinch_top\"\npose = { t = [0, 0, 0], q = [1, 0, 0, 0] }\nwidth = 10\n\n";
+    let twice = text.replacen("[[part.symmetry]]", &format!("{grasp}[[part.symmetry]]"), 1);
+    let err = parse_catalog(&twice, &file).unwrap_err();
+    assert_eq!(err.path, "part[1].grasp[1].name");
+    assert!(err.message.contains("duplicate grasp name"), "{err}");
+
+    let negative = text.replace("order = 4", "order = -1");
+    let err = parse_catalog(&negative, &file).unwrap_err();
+    assert_eq!(err.path, "part[1].symmetry[0].order");
+    assert!(err.message.contains("found -1"), "{err}");
+
+    let float = text.replace("order = 4", "order = 4.0");
+    let err = parse_catalog(&float, &file).unwrap_err();
+    assert_eq!(err.path, "part[1].symmetry[0].order");
+    assert!(err.message.contains("integer"), "{err}");
+}
+
+#[test]
+fn a_grasp_and_a_feature_may_share_a_name() {
+    let (text, file) = data("catalog.toml");
+    let text = text.replace("name = \"pinch_top\"", "name = \"top\"");
+    parse_catalog(&text, &file).unwrap();
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 128, ..ProptestConfig::default() })]
+
+    #[test]
+    fn arbitrary_bytes_never_panic(bytes in proptest::collection::vec(any::<u8>(), 0..400)) {
+        let text = String::from_utf8_lossy(&bytes);
+        let _ = parse_catalog(&text, "fuzz.toml");
+    }
+
+    #[test]
+    fn mutated_catalogue_never_panics(
+        edits in proptest::collection::vec((any::<prop::sample::Index>(), 0u8..3, toml_byte()), 1..8)
+    ) {
+        let (text, file) = data("catalog.toml");
+        let mut bytes = text.into_bytes();
+        for (at, op, byte) in edits {
+            let i = at.index(bytes.len() + 1);
+            match op {
+                0 if i < bytes.len() => { bytes.remove(i); }
+                1 if i < bytes.len() => bytes[i] = byte,
+                _ => bytes.insert(i, byte),
+            }
+        }
+        let text = String::from_utf8_lossy(&bytes);
+        if let Err(e) = parse_catalog(&text, &file) {
+            prop_assert!(e.to_string().starts_with(&file));
+        }
+    }
+}
+
+/// Bytes that keep a mutated file close to TOML, so mutations reach the validator.
+fn toml_byte() -> impl Strategy<Value = u8> {
+    prop_oneof![
+        3 => prop::sample::select(b"[]{}\"=,.#\n0123456789-+eE_ainf".to_vec()),
+        1 => any::<u8>(),
+    ]
+}

@@ -1,0 +1,243 @@
+//! Inference end to end: the refinement's guarantees, AG against RDV where the greedy choice
+//! is wrong, the `teachcell infer` command on real files, and its bad-input exit status.
+
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use proptest::prelude::*;
+use std::process::Command;
+use teachcell::catalog::{parse_catalog, Catalog};
+use teachcell::eval::metrics::f_measure;
+use teachcell::eval::noise::observe;
+use teachcell::eval::paper::truth_relations;
+use teachcell::eval::tasks::{kit2_tasks, paper_tasks};
+use teachcell::graph::CompatCache;
+use teachcell::infer::{refine, run, spanning, Method, Options, Prior, Problem, EXACT_MM};
+use teachcell::scene::{parse_result, write_scene, Scene, ScenePart};
+
+fn kit() -> Catalog {
+    parse_catalog(
+        &std::fs::read_to_string("config/parts.toml").unwrap(),
+        "config/parts.toml",
+    )
+    .unwrap()
+}
+
+fn kit2() -> Catalog {
+    parse_catalog(
+        &std::fs::read_to_string("tests/data/kit2.toml").unwrap(),
+        "tests/data/kit2.toml",
+    )
+    .unwrap()
+}
+
+/// A cube resting on the plate away from any hole: z, roll and pitch are fixed by the
+/// contact; x, y and yaw by nothing but the observation.
+fn free_cube_scene(cat: &Catalog, observed: Isometry3<f64>) -> Scene {
+    let plate = ScenePart {
+        id: "plate".into(),
+        type_name: "baseplate".into(),
+        type_index: cat.type_index("baseplate").unwrap(),
+        fixed: true,
+        world_from_part: Isometry3::identity(),
+        sigma_t: 2.0,
+        sigma_r_deg: 2.0,
+        truth: None,
+    };
+    let cube = ScenePart {
+        id: "cube".into(),
+        type_name: "cube".into(),
+        type_index: cat.type_index("cube").unwrap(),
+        fixed: false,
+        world_from_part: observed,
+        sigma_t: 2.0,
+        sigma_r_deg: 2.0,
+        truth: None,
+    };
+    Scene {
+        parts: vec![plate, cube],
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(48))]
+    #[test]
+    fn refinement_makes_relations_exact_and_leaves_free_dofs_at_the_observation(
+        x in 10.0f64..20.0, y in -50.0f64..50.0, yaw in -3.0f64..3.0,
+        dz in -3.0f64..3.0, roll in -0.05f64..0.05, pitch in -0.05f64..0.05,
+    ) {
+        let cat = kit();
+        let observed = Isometry3::from_parts(
+            Translation3::new(x, y, 15.0 + dz),
+            UnitQuaternion::from_euler_angles(roll, pitch, yaw),
+        );
+        let scene = free_cube_scene(&cat, observed);
+        let p = Problem::new(&cat, &scene);
+        let plate = &cat.types[0];
+        let cube = &cat.types[cat.type_index("cube").unwrap()];
+        let pair = teachcell::geometry::FeaturePair {
+            kind: teachcell::geometry::RelationKind::Coplanar,
+            fa: plate.planes.iter().position(|f| f.name == "top").unwrap(),
+            fb: cube.planes.iter().position(|f| f.name == "bottom").unwrap(),
+        };
+        let cons = vec![teachcell::graph::Candidate { a: 0, b: 1, pair }];
+        let r = refine(&p, &p.obs, &cons, 30);
+        prop_assert!(r.converged);
+        prop_assert!(r.max_residual <= EXACT_MM, "residual {}", r.max_residual);
+        let t = r.poses[1].translation.vector;
+        prop_assert!((t.z - 15.0).abs() < 1e-6);
+        // The free degrees of freedom stay where the observation put them.
+        prop_assert!((t.x - x).abs() < 1e-3 && (t.y - y).abs() < 1e-3, "moved to {t:?}");
+        let up = r.poses[1].rotation * Vector3::z();
+        prop_assert!((up - Vector3::z()).norm() < 1e-9);
+        let obs_x = observed.rotation * Vector3::x();
+        let ref_x = r.poses[1].rotation * Vector3::x();
+        let yaw_obs = obs_x.y.atan2(obs_x.x);
+        let yaw_ref = ref_x.y.atan2(ref_x.x);
+        let d = (yaw_obs - yaw_ref + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI;
+        prop_assert!(d.abs() < 1e-3, "yaw moved by {d}");
+    }
+}
+
+#[test]
+fn true_relations_refine_to_exact_on_every_task_and_both_kits() {
+    for (cat, tasks) in [
+        (kit(), paper_tasks(&kit()).unwrap()),
+        (kit2(), kit2_tasks(&kit2()).unwrap()),
+    ] {
+        for (i, t) in tasks.iter().enumerate() {
+            let s = observe(&t.scene, 3.0, 3.0, 17 + i as u64);
+            let p = Problem::new(&cat, &s);
+            let truth = truth_relations(&p, &s);
+            let r = refine(&p, &p.obs, &spanning(&p, &truth), 30);
+            assert!(r.converged, "{}: not converged", t.name);
+            for c in &truth {
+                let res = p.relation_residual(c, &r.poses);
+                assert!(
+                    res <= EXACT_MM,
+                    "{}: true relation {c:?} left at {res} mm",
+                    t.name
+                );
+            }
+        }
+    }
+}
+
+fn mean_f(
+    cat: &Catalog,
+    scene: &Scene,
+    method: Method,
+    level: f64,
+    seeds: std::ops::Range<u64>,
+) -> f64 {
+    let mut cache = CompatCache::new();
+    let n = seeds.end - seeds.start;
+    seeds
+        .map(|k| {
+            let s = observe(scene, level, level, k);
+            let p = Problem::new(cat, &s);
+            let o = run(&p, method, &Options::default(), &mut cache);
+            if o.converged {
+                let worst = o
+                    .relations
+                    .iter()
+                    .map(|c| p.relation_residual(c, &o.poses))
+                    .fold(0.0, f64::max);
+                assert!(
+                    worst <= EXACT_MM,
+                    "{method:?} reported a relation at {worst} mm"
+                );
+            }
+            f_measure(&o.relations, &truth_relations(&p, &s)).0
+        })
+        .sum::<f64>()
+        / n as f64
+}
+
+/// In the bolted stick the screw tip ends 2 mm below the plate's top face: at 1 mm noise
+/// the greedy choice takes the tip as sitting on the plate, which contradicts the head
+/// seated on the stick. AG sees the contradiction and revises; RDV cannot.
+#[test]
+fn ag_beats_rdv_where_the_greedy_choice_is_wrong() {
+    let cat = kit();
+    let tasks = paper_tasks(&cat).unwrap();
+    let task = tasks.iter().find(|t| t.name == "t3_bolted_stick").unwrap();
+    let ag = mean_f(&cat, &task.scene, Method::Ag(Prior::ExactPair), 1.0, 0..5);
+    let rdv = mean_f(&cat, &task.scene, Method::Rdv, 1.0, 0..5);
+    assert!(ag > rdv, "AG {ag} vs RDV {rdv}");
+    assert!(ag >= 0.95, "AG {ag}");
+}
+
+#[test]
+fn results_of_ag_hold_exactly_on_the_second_kit() {
+    let cat = kit2();
+    for t in kit2_tasks(&cat).unwrap() {
+        let f = mean_f(&cat, &t.scene, Method::Ag(Prior::ExactPair), 1.0, 0..3);
+        eprintln!("{}: F = {f:.3}", t.name);
+        assert!(f > 0.5, "{}: F = {f}", t.name);
+    }
+}
+
+fn tmp(name: &str) -> std::path::PathBuf {
+    let d = std::env::temp_dir().join(format!("teachcell-test-{}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d.join(name)
+}
+
+#[test]
+fn infer_command_writes_an_exact_result() {
+    let cat = kit();
+    let tasks = paper_tasks(&cat).unwrap();
+    let s = observe(&tasks[1].scene, 1.0, 1.0, 3);
+    let scene_path = tmp("scene.json");
+    let out_path = tmp("result.json");
+    std::fs::write(&scene_path, write_scene(&s)).unwrap();
+    let status = Command::new(env!("CARGO_BIN_EXE_teachcell"))
+        .args(["infer", "--catalog", "config/parts.toml", "--scene"])
+        .arg(&scene_path)
+        .arg("--out")
+        .arg(&out_path)
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let r = parse_result(&std::fs::read_to_string(&out_path).unwrap(), "result.json").unwrap();
+    assert_eq!(r.method, "ag");
+    assert_eq!(r.parts.len(), s.parts.len());
+    assert!(r.converged, "{:?}", r.warnings);
+    assert!(r.max_relation_residual <= EXACT_MM);
+    // The screw is on the stick's middle hole: that colinear relation must be reported.
+    assert!(r.relations.iter().any(|rel| {
+        rel.kind == teachcell::geometry::RelationKind::Colinear
+            && [&rel.a.part, &rel.b.part]
+                .iter()
+                .any(|p| p.starts_with("screw"))
+            && [&rel.a.part, &rel.b.part]
+                .iter()
+                .any(|p| p.starts_with("stick"))
+    }));
+}
+
+#[test]
+fn infer_command_rejects_bad_input_with_status_2_naming_file_and_field() {
+    let scene_path = tmp("bad.json");
+    std::fs::write(
+        &scene_path,
+        r#"{"format":"teachcell.scene/1","parts":[{"id":"c","type":"cube","observed":{"t":[0,0,0],"q":[1,0,0,0.5]}}]}"#,
+    )
+    .unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_teachcell"))
+        .args(["infer", "--catalog", "config/parts.toml", "--scene"])
+        .arg(&scene_path)
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("bad.json") && err.contains("parts[0].observed.q"),
+        "{err}"
+    );
+    let out = Command::new(env!("CARGO_BIN_EXE_teachcell"))
+        .args(["infer", "--catalog", "no/such/catalog.toml", "--scene"])
+        .arg(&scene_path)
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+}
