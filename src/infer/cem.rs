@@ -119,34 +119,35 @@ pub fn run(p: &Problem, opts: &Options, prior: Prior, cache: &mut CompatCache) -
     let graph = crate::graph::build(p.catalog, p.scene, &x, &noise, opts.gate_k, cache);
     let mut on = vec![false; graph.candidates.len()];
     let mut banned = vec![false; graph.candidates.len()];
+    // Parts enter in demonstration order, as they did on the table: each round classifies
+    // the candidates among the parts present so far (earlier decisions included, so they
+    // can be revised) and fits their poses. Later parts are then judged against poses
+    // the earlier relations have already sharpened, instead of all at once against raw
+    // observations, where alternatives a few millimetres apart look alike.
+    let mut active: Vec<bool> = (0..p.n()).map(|i| p.var[i].is_none()).collect();
+    let order: Vec<usize> = (0..p.n()).filter(|&i| p.var[i].is_some()).collect();
+    for &k in &order {
+        active[k] = true;
+        let sub = p.restricted(&active);
+        round(
+            &sub,
+            &graph,
+            &mut x,
+            &mut on,
+            &mut banned,
+            Some(&active),
+            prior,
+            opts,
+        );
+    }
     let mut iterations = 0;
     let mut settled = false;
-    for it in 0..opts.max_cem_iterations {
+    for _ in 0..opts.max_cem_iterations {
         iterations += 1;
-        let mut g = gains(p, &graph, &x, &on, opts);
-        for (gk, &b) in g.iter_mut().zip(&banned) {
-            if b {
-                *gk = f64::NEG_INFINITY;
-            }
-        }
-        let next = classify(&graph, &g, prior);
-        if trace_enabled() {
-            for (k, c) in graph.candidates.iter().enumerate() {
-                if g[k] > -50.0 || on[k] || next[k] {
-                    eprintln!(
-                        "it {it} cand {k} {:?} gain {:.2} on {} next {}",
-                        c, g[k], on[k], next[k]
-                    );
-                }
-            }
-        }
-        if it > 0 && next == on {
+        if !round(p, &graph, &mut x, &mut on, &mut banned, None, prior, opts) {
             settled = true;
             break;
         }
-        on = next;
-        m_step(p, &mut x, &chosen(&graph, &on), opts.sigma_rel, 30);
-        repair(p, &graph, &mut x, &mut on, &mut banned, opts);
     }
     CemOutcome {
         poses: x,
@@ -155,6 +156,44 @@ pub fn run(p: &Problem, opts: &Options, prior: Prior, cache: &mut CompatCache) -
         iterations,
         settled,
     }
+}
+
+/// One CEM round: classification, then (if it changed anything) the M-step and the
+/// consistency repair. Candidates touching a part outside `active` are left off. Returns
+/// whether the classification changed.
+#[allow(clippy::too_many_arguments)]
+fn round(
+    p: &Problem,
+    graph: &Graph,
+    x: &mut Vec<Pose>,
+    on: &mut Vec<bool>,
+    banned: &mut [bool],
+    active: Option<&[bool]>,
+    prior: Prior,
+    opts: &Options,
+) -> bool {
+    let mut g = gains(p, graph, x, on, opts);
+    for (k, gk) in g.iter_mut().enumerate() {
+        let c = &graph.candidates[k];
+        if banned[k] || active.is_some_and(|a| !a[c.a] || !a[c.b]) {
+            *gk = f64::NEG_INFINITY;
+        }
+    }
+    let next = classify(graph, &g, prior);
+    if trace_enabled() {
+        for (k, c) in graph.candidates.iter().enumerate() {
+            if on[k] != next[k] {
+                eprintln!("flip {:?} gain {:.2} -> {}", c, g[k], next[k]);
+            }
+        }
+    }
+    if next == *on {
+        return false;
+    }
+    *on = next;
+    m_step(p, x, &chosen(graph, on), opts.sigma_rel, 30);
+    repair(p, graph, x, on, banned, opts);
+    true
 }
 
 fn chosen(graph: &Graph, on: &[bool]) -> Vec<Candidate> {
@@ -185,7 +224,7 @@ fn repair(
     banned: &mut [bool],
     opts: &Options,
 ) {
-    const MAX_UNITS: usize = 24;
+    const MAX_UNITS: usize = 48;
     loop {
         let unsatisfied: Vec<usize> = (0..on.len())
             .filter(|&k| {
@@ -195,25 +234,42 @@ fn repair(
         if unsatisfied.is_empty() {
             return;
         }
+        if trace_enabled() {
+            for &k in &unsatisfied {
+                eprintln!(
+                    "unsatisfied {:?} {:.4}",
+                    graph.candidates[k],
+                    p.relation_residual(&graph.candidates[k], x)
+                );
+            }
+        }
         let mut parts: Vec<usize> = unsatisfied
             .iter()
             .flat_map(|&k| [graph.candidates[k].a, graph.candidates[k].b])
             .collect();
         parts.sort_unstable();
         parts.dedup();
-        // Units: (part, kind, feature) ends of chosen relations touching those parts.
-        let mut units: Vec<(usize, RelationKind, usize)> = Vec::new();
+        // Units: (part, kind, feature) ends of chosen relations touching those parts, the
+        // ones carrying the largest residuals first.
+        let mut units: Vec<((usize, RelationKind, usize), f64)> = Vec::new();
         for (k, c) in graph.candidates.iter().enumerate() {
             if !on[k] || !(parts.contains(&c.a) || parts.contains(&c.b)) {
                 continue;
             }
+            let r = p.relation_residual(c, x);
             for u in [(c.a, c.kind(), c.pair.fa), (c.b, c.kind(), c.pair.fb)] {
-                if p.var[u.0].is_some() && !units.contains(&u) {
-                    units.push(u);
+                if p.var[u.0].is_none() {
+                    continue;
+                }
+                match units.iter_mut().find(|(v, _)| *v == u) {
+                    Some((_, worst)) => *worst = worst.max(r),
+                    None => units.push((u, r)),
                 }
             }
         }
+        units.sort_by(|a, b| b.1.total_cmp(&a.1));
         units.truncate(MAX_UNITS);
+        let units: Vec<(usize, RelationKind, usize)> = units.into_iter().map(|(u, _)| u).collect();
         let members = |u: &(usize, RelationKind, usize), on: &[bool]| -> Vec<usize> {
             graph
                 .candidates

@@ -3,9 +3,11 @@
 //! dropping relations that cannot hold together until the rest is exact; RDV (`rdv`) and
 //! the independent-prior ablation share every piece they can.
 
-mod cem;
+#[doc(hidden)]
+pub mod cem;
 mod classes;
-mod classify;
+#[doc(hidden)]
+pub mod classify;
 mod mstep;
 mod problem;
 mod rdv;

@@ -103,6 +103,9 @@ pub fn m_step(
             let delta = -chol.solve(&g);
             let candidate = p.retract_all(x, &delta);
             let c = cost(p, &candidate, on, w, &mut rows);
+            if std::env::var_os("TEACHCELL_TRACE_LM").is_some() {
+                eprintln!("    lm lambda {lambda:.1e} cost {current:.6} -> {c:.6} step {:.3e} grad {:.3e}", delta.amax(), g.amax());
+            }
             if c <= current {
                 let gain = current - c;
                 *x = candidate;

@@ -131,13 +131,27 @@ impl<'a> Problem<'a> {
 impl Problem<'_> {
     /// The same problem with every part but `k` held fixed at its current value.
     pub fn only_free(&self, k: usize) -> Self {
-        let mut var = vec![None; self.n()];
-        var[k] = Some(0);
+        let mut mask = vec![false; self.n()];
+        mask[k] = true;
+        self.restricted(&mask)
+    }
+
+    /// The same problem with only the non-fixed parts in `mask` as variables.
+    pub fn restricted(&self, mask: &[bool]) -> Self {
+        let mut nvars = 0;
+        let var = (0..self.n())
+            .map(|i| {
+                (mask[i] && self.var[i].is_some()).then(|| {
+                    nvars += 1;
+                    nvars - 1
+                })
+            })
+            .collect();
         Problem {
             catalog: self.catalog,
             scene: self.scene,
             var,
-            nvars: 1,
+            nvars,
             obs: self.obs.clone(),
             sigma_t: self.sigma_t.clone(),
             sigma_r: self.sigma_r.clone(),

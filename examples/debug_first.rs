@@ -1,0 +1,64 @@
+//! Development aid: the first classification round of AG on one evaluation trial, with
+//! every chosen relation that is not true (usage: debug_first TASK LEVEL SEED).
+use teachcell::catalog::parse_catalog;
+use teachcell::eval::{noise::observe, paper::truth_relations, tasks::paper_tasks};
+use teachcell::graph::CompatCache;
+use teachcell::infer::cem::{gains, observation_noise};
+use teachcell::infer::classify::{classify, Prior};
+use teachcell::infer::{Options, Problem};
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let ti: usize = args[1].parse().unwrap();
+    let lvl: f64 = args[2].parse().unwrap();
+    let seed: u64 = args[3].parse().unwrap();
+    let cat = parse_catalog(
+        &std::fs::read_to_string("config/parts.toml").unwrap(),
+        "parts",
+    )
+    .unwrap();
+    let tasks = paper_tasks(&cat).unwrap();
+    let s = observe(&tasks[ti].scene, lvl, lvl, seed);
+    let p = Problem::new(&cat, &s);
+    let truth = truth_relations(&p, &s);
+    let opts = Options::default();
+    let noise = observation_noise(&p);
+    let graph = teachcell::graph::build(
+        &cat,
+        &s,
+        &p.obs,
+        &noise,
+        opts.gate_k,
+        &mut CompatCache::new(),
+    );
+    let on = vec![false; graph.candidates.len()];
+    let g = gains(&p, &graph, &p.obs, &on, &opts);
+    let next = classify(&graph, &g, Prior::ExactPair);
+    let name = |c: &teachcell::graph::Candidate| {
+        let (ta, tb) = (p.type_of(c.a), p.type_of(c.b));
+        let (fa, fb) = match c.kind() {
+            teachcell::geometry::RelationKind::Coplanar => {
+                (&ta.planes[c.pair.fa].name, &tb.planes[c.pair.fb].name)
+            }
+            _ => (&ta.axes[c.pair.fa].name, &tb.axes[c.pair.fb].name),
+        };
+        format!(
+            "{} {}.{} ~ {}.{}",
+            c.kind().as_str(),
+            s.parts[c.a].id,
+            fa,
+            s.parts[c.b].id,
+            fb
+        )
+    };
+    for (k, c) in graph.candidates.iter().enumerate() {
+        let t = truth.contains(c);
+        if next[k] != t {
+            println!(
+                "{} gain {:.2} {}",
+                if t { "MISSED" } else { "FALSE " },
+                g[k],
+                name(c)
+            );
+        }
+    }
+}
