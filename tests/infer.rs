@@ -85,15 +85,25 @@ proptest! {
         let t = r.poses[1].translation.vector;
         prop_assert!((t.z - 15.0).abs() < 1e-6);
         // The free degrees of freedom stay where the observation put them.
-        prop_assert!((t.x - x).abs() < 1e-3 && (t.y - y).abs() < 1e-3, "moved to {t:?}");
+        prop_assert!((t.x - x).abs() < 1e-9 && (t.y - y).abs() < 1e-9, "moved to {t:?}");
         let up = r.poses[1].rotation * Vector3::z();
         prop_assert!((up - Vector3::z()).norm() < 1e-9);
+        // The yaw is the one closest to the observed rotation (geodesically), found here
+        // by a one-dimensional search independent of the solver.
+        let dist = |psi: f64| {
+            let r = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), psi);
+            (observed.rotation.inverse() * r).angle()
+        };
         let obs_x = observed.rotation * Vector3::x();
-        let ref_x = r.poses[1].rotation * Vector3::x();
-        let yaw_obs = obs_x.y.atan2(obs_x.x);
-        let yaw_ref = ref_x.y.atan2(ref_x.x);
-        let d = (yaw_obs - yaw_ref + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI;
-        prop_assert!(d.abs() < 1e-3, "yaw moved by {d}");
+        let guess = obs_x.y.atan2(obs_x.x);
+        let (mut lo, mut hi) = (guess - 0.2, guess + 0.2);
+        for _ in 0..200 {
+            let (m1, m2) = (lo + (hi - lo) / 3.0, hi - (hi - lo) / 3.0);
+            if dist(m1) < dist(m2) { hi = m2 } else { lo = m1 }
+        }
+        let best = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 0.5 * (lo + hi));
+        let d = best.angle_to(&r.poses[1].rotation);
+        prop_assert!(d < 1e-6, "yaw off the observation's best by {d}");
     }
 }
 
