@@ -53,6 +53,16 @@ pub struct Graph {
     pub groups: Vec<PairGroup>,
     /// For each candidate, its group.
     pub group_of: Vec<usize>,
+    /// For each candidate, its position within its group's `members`.
+    pub slot: Vec<usize>,
+}
+
+impl Graph {
+    /// Whether candidates `i` and `j` (indices into `candidates`) contradict each other.
+    pub fn contradicts(&self, i: usize, j: usize) -> bool {
+        self.group_of[i] == self.group_of[j]
+            && self.groups[self.group_of[i]].contradicts(self.slot[i], self.slot[j])
+    }
 }
 
 /// Build candidates at `poses` with the given per-part noise, gated at `gate_k` sigmas.
@@ -71,6 +81,7 @@ pub fn build(
     let mut candidates = Vec::new();
     let mut groups = Vec::new();
     let mut group_of = Vec::new();
+    let mut slot = Vec::new();
     for a in 0..n {
         for b in a + 1..n {
             if scene.parts[a].fixed && scene.parts[b].fixed {
@@ -105,6 +116,7 @@ pub fn build(
             }
             let cliques = clique_partition(members.len(), &edges);
             group_of.extend(std::iter::repeat_n(groups.len(), members.len()));
+            slot.extend(0..members.len());
             groups.push(PairGroup {
                 a,
                 b,
@@ -118,6 +130,7 @@ pub fn build(
         candidates,
         groups,
         group_of,
+        slot,
     }
 }
 

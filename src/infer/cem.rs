@@ -128,17 +128,10 @@ pub fn run(p: &Problem, opts: &Options, prior: Prior, cache: &mut CompatCache) -
     let order: Vec<usize> = (0..p.n()).filter(|&i| p.var[i].is_some()).collect();
     for &k in &order {
         active[k] = true;
+        enter_part(p, &graph, &mut x, &mut on, &banned, &active, k, prior, opts);
         let sub = p.restricted(&active);
-        round(
-            &sub,
-            &graph,
-            &mut x,
-            &mut on,
-            &mut banned,
-            Some(&active),
-            prior,
-            opts,
-        );
+        m_step(&sub, &mut x, &chosen(&graph, &on), opts.sigma_rel, 30);
+        repair(&sub, &graph, &mut x, &mut on, &mut banned, opts);
     }
     let mut iterations = 0;
     let mut settled = false;
@@ -156,6 +149,119 @@ pub fn run(p: &Problem, opts: &Options, prior: Prior, cache: &mut CompatCache) -
         iterations,
         settled,
     }
+}
+
+/// Decide the relations of part `k` as it enters, one at a time: take the candidate with
+/// the best gain that contradicts none taken, refit the part to its observation and the
+/// relations taken so far, and judge the rest again with the sharper pose and covariance —
+/// so that of a screw whose head sits on a stick and whose tip ends 2 mm under the plate,
+/// whichever contact fits best is taken and the other is then seen to be 2 mm off.
+#[allow(clippy::too_many_arguments)]
+fn enter_part(
+    p: &Problem,
+    graph: &Graph,
+    x: &mut [Pose],
+    on: &mut [bool],
+    banned: &[bool],
+    active: &[bool],
+    k: usize,
+    prior: Prior,
+    opts: &Options,
+) {
+    let w = 1.0 / opts.sigma_rel.powi(2);
+    let others = posterior(p, graph, x, on, opts);
+    let world: Vec<Option<WorldFeatures>> = (0..p.n())
+        .map(|i| (active[i] && i != k).then(|| WorldFeatures::new(p.type_of(i), &x[i])))
+        .collect();
+    let mine: Vec<usize> = (0..graph.candidates.len())
+        .filter(|&c| {
+            let cand = &graph.candidates[c];
+            !banned[c] && (cand.a == k || cand.b == k) && active[cand.a] && active[cand.b]
+        })
+        .collect();
+    let local = p.only_free(k);
+    let mut taken: Vec<usize> = Vec::new();
+    let mut info = information(p, k);
+    let mut rows: Vec<Row> = Vec::new();
+    loop {
+        let wk = WorldFeatures::new(p.type_of(k), &x[k]);
+        let nk = PartNoise {
+            cov: info.try_inverse().unwrap_or_else(Matrix6::zeros),
+        };
+        let mut best: Option<(usize, f64)> = None;
+        for &c in &mine {
+            if taken.contains(&c)
+                || (prior != Prior::Independent && taken.iter().any(|&t| graph.contradicts(c, t)))
+            {
+                continue;
+            }
+            let cand = &graph.candidates[c];
+            let j = if cand.a == k { cand.b } else { cand.a };
+            let wj = world[j].as_ref().expect("active part");
+            let (wa, na, wb, nb) = if cand.a == k {
+                (&wk, &nk, wj, &others[j])
+            } else {
+                (wj, &others[j], &wk, &nk)
+            };
+            let e = pair_errors(wa, wb, cand.pair);
+            let gain = 0.5 * (tau(opts, cand.kind()) - e.mahalanobis2(wa, na, wb, nb, cand.kind()))
+                + opts.prior_log_odds;
+            if gain > 0.0 && best.is_none_or(|b| gain > b.1) {
+                best = Some((c, gain));
+            }
+        }
+        let Some((c, _)) = best else { break };
+        taken.push(c);
+        on[c] = true;
+        let rels: Vec<Candidate> = taken.iter().map(|&t| graph.candidates[t]).collect();
+        let mut xs = x.to_vec();
+        m_step(&local, &mut xs, &rels, opts.sigma_rel, 30);
+        x[k] = xs[k];
+        info = information(p, k);
+        for r in &rels {
+            rows.clear();
+            p.relation_rows(r, x, &mut rows);
+            for row in &rows {
+                let jk = if r.a == k { row.ja } else { row.jb };
+                info += w * jk.transpose() * jk;
+            }
+        }
+    }
+}
+
+/// Every part's pose covariance given the chosen relations (observation information plus
+/// each chosen relation's, the other part taken as exact).
+fn posterior(
+    p: &Problem,
+    graph: &Graph,
+    x: &[Pose],
+    on: &[bool],
+    opts: &Options,
+) -> Vec<PartNoise> {
+    let w = 1.0 / opts.sigma_rel.powi(2);
+    let mut total: Vec<Matrix6<f64>> = (0..p.n()).map(|i| information(p, i)).collect();
+    let mut rows: Vec<Row> = Vec::new();
+    for (k, c) in graph.candidates.iter().enumerate() {
+        if on[k] {
+            rows.clear();
+            p.relation_rows(c, x, &mut rows);
+            for r in &rows {
+                total[c.a] += w * r.ja.transpose() * r.ja;
+                total[c.b] += w * r.jb.transpose() * r.jb;
+            }
+        }
+    }
+    (0..p.n())
+        .map(|i| {
+            if p.var[i].is_some() {
+                PartNoise {
+                    cov: total[i].try_inverse().unwrap_or_else(Matrix6::zeros),
+                }
+            } else {
+                PartNoise::fixed()
+            }
+        })
+        .collect()
 }
 
 /// One CEM round: classification, then (if it changed anything) the M-step and the
