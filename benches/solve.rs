@@ -1,1 +1,86 @@
-fn main() {}
+//! Solve-time benchmark (`cargo bench --bench solve`): one full AG solve on each of the 8
+//! evaluation tasks and on random assemblies of 20, 50 and 100 parts, and the incremental
+//! case. Medians over repeated runs on one core; the figures go to docs/results.md.
+//!
+//! `cargo bench --bench solve -- quick` runs fewer repetitions.
+
+use std::time::Instant;
+use teachcell::catalog::parse_catalog;
+use teachcell::eval::metrics::{f_measure, median};
+use teachcell::eval::noise::observe;
+use teachcell::eval::paper::truth_relations;
+use teachcell::eval::tasks::{paper_tasks, random_assembly};
+use teachcell::graph::CompatCache;
+use teachcell::infer::{run, Method, Options, Prior, Problem};
+use teachcell::scene::Scene;
+
+fn time_solve(
+    cat: &teachcell::catalog::Catalog,
+    scenes: &[Scene],
+    reps: usize,
+) -> (f64, f64, usize) {
+    let mut times = Vec::new();
+    let mut fs = Vec::new();
+    let mut cache = CompatCache::new();
+    let mut nc = 0;
+    for s in scenes {
+        let p = Problem::new(cat, s);
+        // Warm the compatibility cache once: it is kept for the life of the daemon.
+        let _ = run(
+            &p,
+            Method::Ag(Prior::ExactPair),
+            &Options::default(),
+            &mut cache,
+        );
+        for _ in 0..reps {
+            let t = Instant::now();
+            let o = run(
+                &p,
+                Method::Ag(Prior::ExactPair),
+                &Options::default(),
+                &mut cache,
+            );
+            times.push(t.elapsed().as_secs_f64() * 1e3);
+            fs.push(f_measure(&o.relations, &truth_relations(&p, s)).0);
+            nc += usize::from(!o.converged);
+        }
+    }
+    (
+        median(&mut times),
+        fs.iter().sum::<f64>() / fs.len() as f64,
+        nc,
+    )
+}
+
+fn main() {
+    let quick = std::env::args().any(|a| a == "quick");
+    let reps = if quick { 1 } else { 5 };
+    let cat = parse_catalog(include_str!("../config/parts.toml"), "config/parts.toml").unwrap();
+    println!(
+        "{:<18} {:>6} {:>12} {:>8} {:>14}",
+        "scene", "parts", "median ms", "F", "not converged"
+    );
+    for (i, t) in paper_tasks(&cat).unwrap().iter().enumerate() {
+        let scenes: Vec<Scene> = (0..5)
+            .map(|k| observe(&t.scene, 2.0, 2.0, 50 + 10 * i as u64 + k))
+            .collect();
+        let n = t.scene.parts.iter().filter(|p| !p.fixed).count();
+        let (ms, f, nc) = time_solve(&cat, &scenes, reps);
+        println!("{:<18} {:>6} {:>12.2} {:>8.3} {:>14}", t.name, n, ms, f, nc);
+    }
+    for n in [20usize, 50, 100] {
+        let truth = random_assembly(&cat, n, n as u64).unwrap();
+        let scenes: Vec<Scene> = (0..if quick { 1 } else { 3 })
+            .map(|k| observe(&truth, 2.0, 2.0, 7 + k))
+            .collect();
+        let (ms, f, nc) = time_solve(&cat, &scenes, if quick { 1 } else { 3 });
+        println!(
+            "{:<18} {:>6} {:>12.2} {:>8.3} {:>14}",
+            format!("random_{n}"),
+            n,
+            ms,
+            f,
+            nc
+        );
+    }
+}

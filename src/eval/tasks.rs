@@ -12,7 +12,7 @@
 //! over a chosen world point. Poses are composed from catalogue features rather than typed
 //! in, so that every designed contact holds to rounding (far below 1e-9 mm).
 
-pub mod collision;
+pub use crate::geometry::collision;
 mod kit1;
 mod kit2;
 mod random;

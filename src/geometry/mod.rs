@@ -5,6 +5,7 @@
 //! so that `retract(world_from_part, δ)` = (t + δt, R·Exp(δθ)) — the same split as the
 //! observation noise of formats.md §5.
 
+pub mod collision;
 mod residual;
 mod se3;
 

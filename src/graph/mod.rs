@@ -7,6 +7,7 @@
 //! noise (see `errors`). Its cost in missed true relations is measured by `teachcell eval`.
 
 mod compat;
+pub mod contact;
 pub mod errors;
 
 pub(crate) use compat::any_perpendicular;
@@ -55,6 +56,9 @@ pub struct Graph {
     pub group_of: Vec<usize>,
     /// For each candidate, its position within its group's `members`.
     pub slot: Vec<usize>,
+    /// For each candidate, whether it can hold without solids interpenetrating
+    /// (`contact`), judged at the poses the graph was built at.
+    pub plausible: Vec<bool>,
 }
 
 impl Graph {
@@ -82,6 +86,8 @@ pub fn build(
     let mut groups = Vec::new();
     let mut group_of = Vec::new();
     let mut slot = Vec::new();
+    let mut plausible = Vec::new();
+    let coaxial: Vec<Vec<Vec<usize>>> = catalog.types.iter().map(contact::coaxial_shapes).collect();
     for a in 0..n {
         for b in a + 1..n {
             if scene.parts[a].fixed && scene.parts[b].fixed {
@@ -115,6 +121,25 @@ pub fn build(
                 }
             }
             let cliques = clique_partition(members.len(), &edges);
+            let (type_a, type_b) = (&catalog.types[ta], &catalog.types[tb]);
+            let (mut exempt_a, mut exempt_b) = (Vec::new(), Vec::new());
+            for &m in &members {
+                let c = &candidates[m];
+                if c.pair.kind == RelationKind::Colinear {
+                    exempt_a.extend(coaxial[ta][c.pair.fa].iter().copied());
+                    exempt_b.extend(coaxial[tb][c.pair.fb].iter().copied());
+                }
+            }
+            for &m in &members {
+                let c = candidates[m];
+                // Observation noise left in the plane: two and a half deviations of the
+                // relative position.
+                let sigma = (noise[a].cov[(0, 0)] + noise[b].cov[(0, 0)]).sqrt();
+                let margin = 2.5 * sigma + 1.0;
+                plausible.push(contact::plausible(
+                    type_a, &world[a], type_b, &world[b], c.pair, &exempt_a, &exempt_b, margin,
+                ));
+            }
             group_of.extend(std::iter::repeat_n(groups.len(), members.len()));
             slot.extend(0..members.len());
             groups.push(PairGroup {
@@ -131,6 +156,7 @@ pub fn build(
         groups,
         group_of,
         slot,
+        plausible,
     }
 }
 

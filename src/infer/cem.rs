@@ -129,9 +129,16 @@ pub fn run(p: &Problem, opts: &Options, prior: Prior, cache: &mut CompatCache) -
     for &k in &order {
         active[k] = true;
         enter_part(p, &graph, &mut x, &mut on, &banned, &active, k, prior, opts);
-        let sub = p.restricted(&active);
-        m_step(&sub, &mut x, &chosen(&graph, &on), opts.sigma_rel, 30);
-        repair(&sub, &graph, &mut x, &mut on, &mut banned, opts);
+        // The new part was fitted with the others held; only when that fit leaves one of
+        // its relations unsatisfied do the others move, in a joint fit and repair.
+        let strained = graph.candidates.iter().zip(&on).any(|(c, &o)| {
+            o && (c.a == k || c.b == k) && p.relation_residual(c, &x) > opts.inconsistent_mm
+        });
+        if strained {
+            let sub = p.restricted(&active);
+            m_step(&sub, &mut x, &chosen(&graph, &on), opts.sigma_rel, 30);
+            repair(&sub, &graph, &mut x, &mut on, &mut banned, opts);
+        }
     }
     let mut iterations = 0;
     let mut settled = false;
@@ -176,7 +183,11 @@ fn enter_part(
     let mine: Vec<usize> = (0..graph.candidates.len())
         .filter(|&c| {
             let cand = &graph.candidates[c];
-            !banned[c] && (cand.a == k || cand.b == k) && active[cand.a] && active[cand.b]
+            !banned[c]
+                && (!opts.contact_prior || graph.plausible[c])
+                && (cand.a == k || cand.b == k)
+                && active[cand.a]
+                && active[cand.b]
         })
         .collect();
     let local = p.only_free(k);
@@ -210,7 +221,10 @@ fn enter_part(
                 best = Some((c, gain));
             }
         }
-        let Some((c, _)) = best else { break };
+        let Some((c, gbest)) = best else { break };
+        if trace_enabled() {
+            eprintln!("enter {k}: take {:?} gain {gbest:.2}", graph.candidates[c]);
+        }
         taken.push(c);
         on[c] = true;
         let rels: Vec<Candidate> = taken.iter().map(|&t| graph.candidates[t]).collect();
@@ -281,7 +295,10 @@ fn round(
     let mut g = gains(p, graph, x, on, opts);
     for (k, gk) in g.iter_mut().enumerate() {
         let c = &graph.candidates[k];
-        if banned[k] || active.is_some_and(|a| !a[c.a] || !a[c.b]) {
+        if banned[k]
+            || (opts.contact_prior && !graph.plausible[k])
+            || active.is_some_and(|a| !a[c.a] || !a[c.b])
+        {
             *gk = f64::NEG_INFINITY;
         }
     }

@@ -59,6 +59,9 @@ pub struct Options {
     /// After the M-step, a chosen relation with a residual above this (mm) is not being
     /// satisfied: the chosen set contradicts itself somewhere.
     pub inconsistent_mm: f64,
+    /// Leave off candidates that would make solids interpenetrate (`graph::contact`); not
+    /// in the paper, so the paper's AG is this set to false.
+    pub contact_prior: bool,
 }
 
 impl Default for Options {
@@ -73,6 +76,7 @@ impl Default for Options {
             max_cem_iterations: 30,
             max_sqp_iterations: 30,
             inconsistent_mm: 0.02,
+            contact_prior: true,
         }
     }
 }

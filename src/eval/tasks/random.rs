@@ -7,10 +7,10 @@
 //! there for interpenetration, and taken back if it collides or leaves the plate's
 //! footprint. The plate is 300 × 300 mm, so a hundred parts rise into several layers.
 
-use super::collision::{part_obbs, penetration, Obb};
 use super::kit1::{put_on, with_plate, CUBE, DISK, PITCH, PLATE, SCREW, STICK3, STICK5};
 use super::{find_axis, find_plane, yaw, Anchor, Builder, Seat, TaskError};
 use crate::catalog::{Catalog, ShapeKind};
+use crate::geometry::collision::{part_obbs, penetration, Obb};
 use crate::geometry::{relation_residual, FeaturePair, RelationKind};
 use crate::scene::Scene;
 use nalgebra::Point3;

@@ -1,5 +1,6 @@
-//! Oriented bounding boxes of catalogue shapes and their penetration depth, used to keep
-//! generated assemblies free of interpenetration and to check the hand-built tasks.
+//! Oriented bounding boxes of catalogue shapes and their penetration depth: the inference's
+//! contact prior (solids do not sink into each other), and the check that generated and
+//! hand-built tasks are free of interpenetration.
 //!
 //! A cylinder is taken as its bounding box: conservative (it can report a collision of
 //! round parts that only come close), never optimistic, which is the safe side for ground
