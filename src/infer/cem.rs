@@ -51,9 +51,42 @@ fn information(p: &Problem, i: usize) -> Matrix6<f64> {
     Matrix6::from_diagonal(&nalgebra::Vector6::new(t, t, t, r, r, r))
 }
 
+/// Information a relation's rows give one of its parts (side a when `for_a`), the other
+/// part's pose uncertainty `cov_other` passed through as noise on the rows: a part fixed
+/// to an uncertain neighbour is no more certain than the neighbour.
+fn relation_information(
+    rows: &[Row],
+    for_a: bool,
+    cov_other: &Matrix6<f64>,
+    sigma_rel: f64,
+) -> Matrix6<f64> {
+    let m = rows.len();
+    let mut j_own = nalgebra::DMatrix::zeros(m, 6);
+    let mut j_other = nalgebra::DMatrix::zeros(m, 6);
+    for (i, r) in rows.iter().enumerate() {
+        let (own, other) = if for_a {
+            (&r.ja, &r.jb)
+        } else {
+            (&r.jb, &r.ja)
+        };
+        j_own.row_mut(i).copy_from(own);
+        j_other.row_mut(i).copy_from(other);
+    }
+    let cov_o = nalgebra::DMatrix::from_fn(6, 6, |i, j| cov_other[(i, j)]);
+    let mut noise = &j_other * cov_o * j_other.transpose();
+    for i in 0..m {
+        noise[(i, i)] += sigma_rel * sigma_rel;
+    }
+    let Some(chol) = noise.cholesky() else {
+        return Matrix6::zeros();
+    };
+    let info = j_own.transpose() * chol.solve(&j_own);
+    Matrix6::from_fn(|i, j| info[(i, j)])
+}
+
 /// Gains of every candidate at poses x given the chosen set `on`.
 pub fn gains(p: &Problem, graph: &Graph, x: &[Pose], on: &[bool], opts: &Options) -> Vec<f64> {
-    let w = 1.0 / opts.sigma_rel.powi(2);
+    let first = posterior(p, graph, x, on, opts);
     let mut total: Vec<Matrix6<f64>> = (0..p.n()).map(|i| information(p, i)).collect();
     let mut by_group: HashMap<(usize, usize), Matrix6<f64>> = HashMap::new();
     let mut rows: Vec<Row> = Vec::new();
@@ -63,11 +96,8 @@ pub fn gains(p: &Problem, graph: &Graph, x: &[Pose], on: &[bool], opts: &Options
         }
         rows.clear();
         p.relation_rows(c, x, &mut rows);
-        let (mut ia, mut ib) = (Matrix6::zeros(), Matrix6::zeros());
-        for r in &rows {
-            ia += w * r.ja.transpose() * r.ja;
-            ib += w * r.jb.transpose() * r.jb;
-        }
+        let ia = relation_information(&rows, true, &first[c.b].cov, opts.sigma_rel);
+        let ib = relation_information(&rows, false, &first[c.a].cov, opts.sigma_rel);
         let g = graph.group_of[k];
         total[c.a] += ia;
         total[c.b] += ib;
@@ -175,7 +205,6 @@ fn enter_part(
     prior: Prior,
     opts: &Options,
 ) {
-    let w = 1.0 / opts.sigma_rel.powi(2);
     let others = posterior(p, graph, x, on, opts);
     let world: Vec<Option<WorldFeatures>> = (0..p.n())
         .map(|i| (active[i] && i != k).then(|| WorldFeatures::new(p.type_of(i), &x[i])))
@@ -215,8 +244,8 @@ fn enter_part(
                 (wj, &others[j], &wk, &nk)
             };
             let e = pair_errors(wa, wb, cand.pair);
-            let gain = 0.5 * (tau(opts, cand.kind()) - e.mahalanobis2(wa, na, wb, nb, cand.kind()))
-                + opts.prior_log_odds;
+            let d2 = e.mahalanobis2(wa, na, wb, nb, cand.kind());
+            let gain = 0.5 * (tau(opts, cand.kind()) - d2) + opts.prior_log_odds;
             if gain > 0.0 && best.is_none_or(|b| gain > b.1) {
                 best = Some((c, gain));
             }
@@ -229,16 +258,24 @@ fn enter_part(
         on[c] = true;
         let rels: Vec<Candidate> = taken.iter().map(|&t| graph.candidates[t]).collect();
         let mut xs = x.to_vec();
-        m_step(&local, &mut xs, &rels, opts.sigma_rel, 30);
+        let rep = m_step(&local, &mut xs, &rels, opts.sigma_rel, 30);
         x[k] = xs[k];
+        if trace_enabled() {
+            let worst = rels
+                .iter()
+                .map(|r| p.relation_residual(r, x))
+                .fold(0.0, f64::max);
+            eprintln!(
+                "enter {k}: refit {} iterations, cost {:.3}, worst residual {worst:.2e}",
+                rep.iterations, rep.cost
+            );
+        }
         info = information(p, k);
         for r in &rels {
             rows.clear();
             p.relation_rows(r, x, &mut rows);
-            for row in &rows {
-                let jk = if r.a == k { row.ja } else { row.jb };
-                info += w * jk.transpose() * jk;
-            }
+            let other = if r.a == k { r.b } else { r.a };
+            info += relation_information(&rows, r.a == k, &others[other].cov, opts.sigma_rel);
         }
     }
 }
