@@ -194,28 +194,28 @@ fn feasible_over_angle(ds: &[&Demand; 2], r0: &Matrix3<f64>, x: &Vector3<f64>) -
         let (a, b) = translation_system(ds, &r);
         inconsistency(&a, &b)
     };
-    let steps = 720;
-    let (mut best_phi, mut best) = (0.0, f64::INFINITY);
-    for k in 0..steps {
-        let phi = k as f64 * std::f64::consts::TAU / steps as f64;
-        let v = eval(phi);
-        if v < best {
-            best = v;
-            best_phi = phi;
-        }
-    }
-    // Golden-section refinement around the best grid point.
+    // The residual is a smooth function of (cos φ, sin φ): a coarse grid finds the basins,
+    // golden-section search the minimum within the best two.
+    let steps = 72;
     let h = std::f64::consts::TAU / steps as f64;
-    let (mut lo, mut hi) = (best_phi - h, best_phi + h);
+    let mut grid: Vec<(f64, f64)> = (0..steps)
+        .map(|k| (k as f64 * h, eval(k as f64 * h)))
+        .collect();
+    grid.sort_by(|a, b| a.1.total_cmp(&b.1));
+    let mut best = grid[0].1;
     let g = 0.5 * (5f64.sqrt() - 1.0);
-    for _ in 0..80 {
-        let m1 = hi - g * (hi - lo);
-        let m2 = lo + g * (hi - lo);
-        if eval(m1) < eval(m2) {
-            hi = m2;
-        } else {
-            lo = m1;
+    for &(phi0, _) in grid.iter().take(2) {
+        let (mut lo, mut hi) = (phi0 - h, phi0 + h);
+        for _ in 0..60 {
+            let m1 = hi - g * (hi - lo);
+            let m2 = lo + g * (hi - lo);
+            if eval(m1) < eval(m2) {
+                hi = m2;
+            } else {
+                lo = m1;
+            }
         }
+        best = best.min(eval(0.5 * (lo + hi)));
     }
-    best.min(eval(0.5 * (lo + hi))) < DIST_TOL
+    best < DIST_TOL
 }

@@ -12,6 +12,7 @@ mod mstep;
 mod problem;
 mod rdv;
 mod refine;
+mod sparse;
 
 pub use classes::{exact_relations, spanning};
 pub use classify::Prior;

@@ -3,9 +3,10 @@
 //! observation of its sample residuals with standard deviation `sigma_rel`.
 
 use super::problem::Problem;
+use super::sparse::BlockSym;
 use crate::geometry::{Pose, Row};
 use crate::graph::Candidate;
-use nalgebra::{DMatrix, DVector};
+use nalgebra::DVector;
 
 pub struct MStepReport {
     #[allow(dead_code)] // kept for traces and benchmarks
@@ -18,34 +19,21 @@ fn add_rows(
     c: &Candidate,
     rows: &[Row],
     w: f64,
-    h: &mut DMatrix<f64>,
+    h: &mut BlockSym,
     g: &mut DVector<f64>,
-) -> f64 {
+) {
     let (va, vb) = (p.var[c.a], p.var[c.b]);
-    let mut cost = 0.0;
     for r in rows {
-        cost += w * r.r * r.r;
+        h.add_row(va, &r.ja, vb, &r.jb, w);
         if let Some(a) = va {
-            let mut hb = h.fixed_view_mut::<6, 6>(6 * a, 6 * a);
-            hb += w * r.ja.transpose() * r.ja;
             let mut gb = g.fixed_view_mut::<6, 1>(6 * a, 0);
             gb += (w * r.r) * r.ja.transpose();
         }
         if let Some(b) = vb {
-            let mut hb = h.fixed_view_mut::<6, 6>(6 * b, 6 * b);
-            hb += w * r.jb.transpose() * r.jb;
             let mut gb = g.fixed_view_mut::<6, 1>(6 * b, 0);
             gb += (w * r.r) * r.jb.transpose();
         }
-        if let (Some(a), Some(b)) = (va, vb) {
-            let cross = w * r.ja.transpose() * r.jb;
-            let mut hab = h.fixed_view_mut::<6, 6>(6 * a, 6 * b);
-            hab += cross;
-            let mut hba = h.fixed_view_mut::<6, 6>(6 * b, 6 * a);
-            hba += cross.transpose();
-        }
     }
-    cost
 }
 
 fn cost(p: &Problem, x: &[Pose], on: &[Candidate], w: f64, rows: &mut Vec<Row>) -> f64 {
@@ -78,11 +66,10 @@ pub fn m_step(
             cost: current,
         };
     }
-    let mut h = DMatrix::zeros(n, n);
     let mut g = DVector::zeros(n);
     for _ in 0..max_iter {
         iterations += 1;
-        h.fill(0.0);
+        let mut h = BlockSym::new(p.nvars);
         g.fill(0.0);
         p.obs_normal_equations(x, &mut h, &mut g);
         for cand in on {
@@ -92,20 +79,13 @@ pub fn m_step(
         }
         let mut improved = false;
         for _ in 0..10 {
-            let mut damped = h.clone();
-            for k in 0..n {
-                damped[(k, k)] += lambda * (1.0 + h[(k, k)]);
-            }
-            let Some(chol) = damped.cholesky() else {
+            let Some(step) = h.solve_damped(&g, lambda, 0.0) else {
                 lambda *= 10.0;
                 continue;
             };
-            let delta = -chol.solve(&g);
+            let delta = -step;
             let candidate = p.retract_all(x, &delta);
             let c = cost(p, &candidate, on, w, &mut rows);
-            if std::env::var_os("TEACHCELL_TRACE_LM").is_some() {
-                eprintln!("    lm lambda {lambda:.1e} cost {current:.6} -> {c:.6} step {:.3e} grad {:.3e}", delta.amax(), g.amax());
-            }
             if c <= current {
                 let gain = current - c;
                 *x = candidate;

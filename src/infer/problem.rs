@@ -2,11 +2,12 @@
 //! observations (the factor p(z_i | x_i) of eq. 1) and the relation rows (eq. 2–3) in a
 //! form the optimisers share.
 
+use super::sparse::BlockSym;
 use crate::catalog::Catalog;
 use crate::geometry::{relation_rows_both, right_jacobian_inv, so3_log, Pose, Row};
 use crate::graph::Candidate;
 use crate::scene::Scene;
-use nalgebra::{DMatrix, DVector, Matrix6, Vector6};
+use nalgebra::{DVector, Matrix6, Vector6};
 
 /// The scene as an optimisation problem over the non-fixed parts' poses.
 pub struct Problem<'a> {
@@ -79,16 +80,14 @@ impl<'a> Problem<'a> {
             .sum()
     }
 
-    /// Gauss–Newton Hessian (dense) and gradient of the observation term.
-    pub fn obs_normal_equations(&self, x: &[Pose], h: &mut DMatrix<f64>, g: &mut DVector<f64>) {
+    /// Gauss–Newton Hessian and gradient of the observation term.
+    pub fn obs_normal_equations(&self, x: &[Pose], h: &mut BlockSym, g: &mut DVector<f64>) {
         for (i, xi) in x.iter().enumerate() {
             if let Some(v) = self.var[i] {
                 let (r, j) = self.obs_residual(i, xi);
                 let jt = j.transpose();
-                let o = 6 * v;
-                let mut hb = h.fixed_view_mut::<6, 6>(o, o);
-                hb += jt * j;
-                let mut gb = g.fixed_view_mut::<6, 1>(o, 0);
+                h.add(v, v, &(jt * j));
+                let mut gb = g.fixed_view_mut::<6, 1>(6 * v, 0);
                 gb += jt * r;
             }
         }

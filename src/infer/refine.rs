@@ -11,13 +11,13 @@
 //! consistent by construction, and equal to J δ = −f wherever that is solvable.
 
 use super::problem::Problem;
+use super::sparse::{csc_from_triplets, BlockSym};
 use crate::geometry::{Pose, RelationKind, Row};
 use crate::graph::Candidate;
-use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
     DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
 };
-use nalgebra::{DMatrix, DVector};
+use nalgebra::{DMatrix, DVector, RowVector6};
 
 /// A relation's residual below this (mm) counts as exact.
 pub const EXACT_MM: f64 = 1e-6;
@@ -35,15 +35,26 @@ pub struct Refined {
     pub residuals: Vec<f64>,
 }
 
+/// One compressed constraint row by pose block: (block a, its 6 entries, block b, its 6).
+type BlockRow = (
+    Option<usize>,
+    RowVector6<f64>,
+    Option<usize>,
+    RowVector6<f64>,
+);
+
 struct Linearised {
     /// Triplets (row, col, value) of the compressed constraint Jacobian.
     rows: Vec<(usize, usize, f64)>,
+    /// The same rows by pose block: (block a, its 6 entries, block b, its 6 entries).
+    blocks: Vec<BlockRow>,
     f: Vec<f64>,
 }
 
 fn compress(p: &Problem, x: &[Pose], cons: &[Candidate]) -> Linearised {
     let mut out = Linearised {
         rows: Vec::new(),
+        blocks: Vec::new(),
         f: Vec::new(),
     };
     let mut rows: Vec<Row> = Vec::new();
@@ -86,57 +97,45 @@ fn compress(p: &Problem, x: &[Pose], cons: &[Candidate]) -> Linearised {
             }
             let row = out.f.len();
             out.f.push(u.column(s_idx).dot(&fl));
+            let mut by_block = [(None, RowVector6::zeros()), (None, RowVector6::zeros())];
             for (bi, (v, _)) in blocks.iter().enumerate() {
                 for col in 0..6 {
                     let val = s * vt[(s_idx, 6 * bi + col)];
+                    by_block[bi].1[col] = val;
                     if val != 0.0 {
                         out.rows.push((row, 6 * v + col, val));
                     }
                 }
+                by_block[bi].0 = Some(*v);
             }
+            out.blocks
+                .push((by_block[0].0, by_block[0].1, by_block[1].0, by_block[1].1));
         }
     }
     out
-}
-
-fn csc(m: usize, n: usize, trip: &[(usize, usize, f64)]) -> CscMatrix<f64> {
-    let (i, j, v) = (
-        trip.iter().map(|t| t.0).collect(),
-        trip.iter().map(|t| t.1).collect(),
-        trip.iter().map(|t| t.2).collect(),
-    );
-    CscMatrix::new_from_triplets(m, n, i, j, v)
 }
 
 fn residuals(p: &Problem, x: &[Pose], cons: &[Candidate]) -> Vec<f64> {
     cons.iter().map(|c| p.relation_residual(c, x)).collect()
 }
 
-/// Restoration step: argmin ‖J δ + f‖² + μ‖δ‖² (dense; J given as triplets).
-fn restoration(n: usize, lin: &Linearised) -> DVector<f64> {
-    let mut jtj = DMatrix::zeros(n, n);
-    let mut jtf = DVector::zeros(n);
-    // Group triplets by row so each row's outer product is formed once.
-    let mut by_row: Vec<Vec<(usize, f64)>> = vec![Vec::new(); lin.f.len()];
-    for &(r, c, v) in &lin.rows {
-        by_row[r].push((c, v));
-    }
-    for (r, entries) in by_row.iter().enumerate() {
-        for &(c1, v1) in entries {
-            jtf[c1] += v1 * lin.f[r];
-            for &(c2, v2) in entries {
-                jtj[(c1, c2)] += v1 * v2;
+/// Restoration step: argmin ‖J δ + f‖² + μ‖δ‖², μ tiny (sparse normal equations).
+fn restoration(nvars: usize, lin: &Linearised) -> DVector<f64> {
+    let mut jtj = BlockSym::new(nvars);
+    let mut jtf = DVector::zeros(6 * nvars);
+    for ((a, ja, b, jb), f) in lin.blocks.iter().zip(&lin.f) {
+        jtj.add_row(*a, ja, *b, jb, 1.0);
+        for (blk, j) in [(a, ja), (b, jb)] {
+            if let Some(v) = blk {
+                let mut seg = jtf.fixed_view_mut::<6, 1>(6 * v, 0);
+                seg += *f * j.transpose();
             }
         }
     }
-    let scale = (0..n).map(|k| jtj[(k, k)]).fold(0.0, f64::max).max(1.0);
-    for k in 0..n {
-        jtj[(k, k)] += 1e-12 * scale;
-    }
-    match jtj.cholesky() {
-        Some(ch) => -ch.solve(&jtf),
-        None => DVector::zeros(n),
-    }
+    let mu = 1e-12 * jtj.max_diagonal().max(1.0);
+    jtj.solve_damped(&jtf, 0.0, mu)
+        .map(|d| -d)
+        .unwrap_or_else(|| DVector::zeros(6 * nvars))
 }
 
 /// Solve eq. 10 from `x0` with `cons` as equality constraints.
@@ -171,21 +170,12 @@ pub fn refine(p: &Problem, x0: &[Pose], cons: &[Candidate], max_iter: usize) -> 
         iterations += 1;
         let lin = compress(p, &x, cons);
         let m = lin.f.len();
-        let dc = restoration(n, &lin);
-        let mut h = DMatrix::zeros(n, n);
+        let dc = restoration(p.nvars, &lin);
+        let mut h = BlockSym::new(p.nvars);
         let mut g = DVector::zeros(n);
         p.obs_normal_equations(&x, &mut h, &mut g);
-        let mut ptrip = Vec::new();
-        for c in 0..n {
-            for r in 0..=c {
-                let v = h[(r, c)];
-                if v != 0.0 {
-                    ptrip.push((r, c, v));
-                }
-            }
-        }
-        let pm = csc(n, n, &ptrip);
-        let am = csc(m, n, &lin.rows);
+        let pm = h.to_csc_upper(&[]);
+        let am = csc_from_triplets(m, n, &lin.rows);
         let mut b = vec![0.0; m];
         for &(r, c, v) in &lin.rows {
             b[r] += v * dc[c];
@@ -213,7 +203,7 @@ pub fn refine(p: &Problem, x0: &[Pose], cons: &[Candidate], max_iter: usize) -> 
     // Polish with pure restoration steps: they make the constraints exact to rounding.
     for _ in 0..3 {
         let lin = compress(p, &x, cons);
-        let dc = restoration(n, &lin);
+        let dc = restoration(p.nvars, &lin);
         let trial = p.retract_all(&x, &dc);
         let (before, after) = (
             residuals(p, &x, cons).iter().cloned().fold(0.0, f64::max),

@@ -1,0 +1,204 @@
+//! Block-sparse symmetric systems over the parts' 6-dof pose blocks — the normal equations
+//! of the M-step and of the refinement's restoration step — factorised by clarabel's sparse
+//! LDLᵀ (QDLDL with an AMD ordering). Parts only couple through chosen relations, so these
+//! systems stay sparse where a dense factorisation would cost the cube of the part count.
+//! This is also the one place where nalgebra values become clarabel's CSC matrices.
+
+use clarabel::algebra::CscMatrix;
+use clarabel::qdldl::QDLDLFactorisation;
+use nalgebra::{DVector, Matrix6, RowVector6};
+use std::collections::HashMap;
+
+/// Up to this many blocks a dense Cholesky is cheaper than ordering and sparse LDLᵀ.
+const DENSE_BLOCKS: usize = 16;
+
+/// A symmetric matrix of `n` × `n` blocks of 6 × 6, only the upper blocks stored.
+#[derive(Debug, Clone, Default)]
+pub struct BlockSym {
+    pub n: usize,
+    blocks: HashMap<(usize, usize), Matrix6<f64>>,
+}
+
+impl BlockSym {
+    pub fn new(n: usize) -> Self {
+        BlockSym {
+            n,
+            blocks: HashMap::new(),
+        }
+    }
+
+    /// Add `m` to block (i, j) (and so its transpose to (j, i)).
+    pub fn add(&mut self, i: usize, j: usize, m: &Matrix6<f64>) {
+        if i <= j {
+            *self.blocks.entry((i, j)).or_insert_with(Matrix6::zeros) += m;
+        } else {
+            *self.blocks.entry((j, i)).or_insert_with(Matrix6::zeros) += m.transpose();
+        }
+    }
+
+    /// Add the Gauss–Newton contribution w·Jᵀ J of one residual row touching blocks a and
+    /// b (either may be absent).
+    pub fn add_row(
+        &mut self,
+        a: Option<usize>,
+        ja: &RowVector6<f64>,
+        b: Option<usize>,
+        jb: &RowVector6<f64>,
+        w: f64,
+    ) {
+        if let Some(a) = a {
+            self.add(a, a, &(w * ja.transpose() * ja));
+        }
+        if let Some(b) = b {
+            self.add(b, b, &(w * jb.transpose() * jb));
+        }
+        if let (Some(a), Some(b)) = (a, b) {
+            self.add(a, b, &(w * ja.transpose() * jb));
+        }
+    }
+
+    fn diagonal(&self) -> Vec<f64> {
+        let mut d = vec![0.0; 6 * self.n];
+        for (&(i, j), m) in &self.blocks {
+            if i == j {
+                for k in 0..6 {
+                    d[6 * i + k] = m[(k, k)];
+                }
+            }
+        }
+        d
+    }
+
+    /// Upper triangle as CSC, with `extra[k]` added to diagonal entry k (every diagonal
+    /// block must be present when `extra` is given). Built column by column in order, so
+    /// no triplet sort is needed.
+    pub fn to_csc_upper(&self, extra: &[f64]) -> CscMatrix<f64> {
+        let mut keys: Vec<(usize, usize)> = self.blocks.keys().copied().collect();
+        keys.sort_unstable_by_key(|&(i, j)| (j, i));
+        let n = 6 * self.n;
+        let mut colptr = Vec::with_capacity(n + 1);
+        let mut rowval = Vec::with_capacity(36 * keys.len());
+        let mut nzval = Vec::with_capacity(36 * keys.len());
+        colptr.push(0);
+        let mut start = 0;
+        for bj in 0..self.n {
+            let mut end = start;
+            while end < keys.len() && keys[end].1 == bj {
+                end += 1;
+            }
+            for c in 0..6 {
+                let col = 6 * bj + c;
+                for &(bi, _) in &keys[start..end] {
+                    let m = &self.blocks[&(bi, bj)];
+                    let rmax = if bi == bj { c } else { 5 };
+                    for r in 0..=rmax {
+                        let mut v = m[(r, c)];
+                        if bi == bj && r == c {
+                            v += extra.get(col).copied().unwrap_or(0.0);
+                        }
+                        rowval.push(6 * bi + r);
+                        nzval.push(v);
+                    }
+                }
+                colptr.push(rowval.len());
+            }
+            start = end;
+        }
+        CscMatrix::new(n, n, colptr, rowval, nzval)
+    }
+
+    /// Solve (A + λ·(diag(A) + 1) + μ·I) x = b, A positive semidefinite; None when the
+    /// factorisation fails.
+    pub fn solve_damped(&self, b: &DVector<f64>, lambda: f64, mu: f64) -> Option<DVector<f64>> {
+        let extra: Vec<f64> = self
+            .diagonal()
+            .iter()
+            .map(|d| lambda * (1.0 + d) + mu)
+            .collect();
+        if self.n <= DENSE_BLOCKS {
+            return self.solve_dense(b, &extra);
+        }
+        let a = self.to_csc_upper(&extra);
+        let mut f = QDLDLFactorisation::new(&a, None).ok()?;
+        let mut x = b.as_slice().to_vec();
+        f.solve(&mut x);
+        let x = DVector::from_vec(x);
+        x.iter().all(|v| v.is_finite()).then_some(x)
+    }
+
+    fn solve_dense(&self, b: &DVector<f64>, extra: &[f64]) -> Option<DVector<f64>> {
+        let n = 6 * self.n;
+        let mut a = nalgebra::DMatrix::zeros(n, n);
+        for (&(i, j), m) in &self.blocks {
+            a.view_mut((6 * i, 6 * j), (6, 6)).copy_from(m);
+            if i != j {
+                a.view_mut((6 * j, 6 * i), (6, 6)).copy_from(&m.transpose());
+            }
+        }
+        for (k, e) in extra.iter().enumerate() {
+            a[(k, k)] += e;
+        }
+        let x = a.cholesky()?.solve(b);
+        x.iter().all(|v| v.is_finite()).then_some(x)
+    }
+
+    /// Largest diagonal entry (a scale for regularisation).
+    pub fn max_diagonal(&self) -> f64 {
+        self.diagonal().into_iter().fold(0.0, f64::max)
+    }
+}
+
+/// CSC matrix from (row, column, value) triplets; repeated entries are summed.
+pub fn csc_from_triplets(m: usize, n: usize, trip: &[(usize, usize, f64)]) -> CscMatrix<f64> {
+    CscMatrix::new_from_triplets(
+        m,
+        n,
+        trip.iter().map(|t| t.0).collect(),
+        trip.iter().map(|t| t.1).collect(),
+        trip.iter().map(|t| t.2).collect(),
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn check(nblocks: usize) {
+        let mut a = BlockSym::new(nblocks);
+        let m0 = Matrix6::from_fn(|i, j| {
+            if i == j {
+                4.0 + i as f64
+            } else {
+                0.3 / (1.0 + (i + j) as f64)
+            }
+        });
+        let c = Matrix6::from_fn(|i, j| 0.1 * (i as f64 - j as f64 + 0.5));
+        for k in 0..nblocks {
+            a.add(k, k, &(m0 * (1.0 + k as f64 / 7.0)));
+            if k + 2 < nblocks {
+                a.add(k + 2, k, &c);
+            }
+        }
+        let b = DVector::from_fn(6 * nblocks, |i, _| (i as f64).sin());
+        let x = a.solve_damped(&b, 0.1, 1e-9).unwrap();
+        let mut dense = nalgebra::DMatrix::zeros(6 * nblocks, 6 * nblocks);
+        for (&(i, j), m) in &a.blocks {
+            dense.view_mut((6 * i, 6 * j), (6, 6)).copy_from(m);
+            if i != j {
+                dense
+                    .view_mut((6 * j, 6 * i), (6, 6))
+                    .copy_from(&m.transpose());
+            }
+        }
+        for k in 0..6 * nblocks {
+            dense[(k, k)] += 0.1 * (1.0 + dense[(k, k)]) + 1e-9;
+        }
+        assert!((dense * &x - &b).norm() < 1e-9, "{nblocks} blocks");
+    }
+
+    #[test]
+    fn dense_and_sparse_paths_solve_the_damped_system() {
+        check(3);
+        check(DENSE_BLOCKS + 9);
+    }
+}
