@@ -219,3 +219,115 @@ fn feasible_over_angle(ds: &[&Demand; 2], r0: &Matrix3<f64>, x: &Vector3<f64>) -
     }
     best < DIST_TOL
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::catalog::parse_catalog;
+
+    fn kit() -> crate::catalog::Catalog {
+        parse_catalog(include_str!("../../config/parts.toml"), "config/parts.toml").unwrap()
+    }
+
+    fn plane(t: &PartType, name: &str) -> usize {
+        t.planes.iter().position(|p| p.name == name).unwrap()
+    }
+
+    fn axis(t: &PartType, name: &str) -> usize {
+        t.axes.iter().position(|p| p.name == name).unwrap()
+    }
+
+    #[test]
+    fn parallel_faces_of_one_part_cannot_both_lie_on_one_plane() {
+        let cat = kit();
+        let (plate, cube) = (
+            cat.type_index("baseplate").unwrap(),
+            cat.type_index("cube").unwrap(),
+        );
+        let (tp, tc) = (&cat.types[plate], &cat.types[cube]);
+        let on_bottom = FeaturePair {
+            kind: RelationKind::Coplanar,
+            fa: plane(tp, "top"),
+            fb: plane(tc, "bottom"),
+        };
+        let on_top = FeaturePair {
+            kind: RelationKind::Coplanar,
+            fa: plane(tp, "top"),
+            fb: plane(tc, "top"),
+        };
+        let side = FeaturePair {
+            kind: RelationKind::Coplanar,
+            fa: plane(tp, "px"),
+            fb: plane(tc, "px"),
+        };
+        let mut cache = CompatCache::new();
+        assert!(!cache.compatible(&cat.types, plate, cube, on_bottom, on_top));
+        // Resting on the plate and flush with its edge: fine.
+        assert!(cache.compatible(&cat.types, plate, cube, on_bottom, side));
+        // Resting on the plate with its vertical hole over a plate hole: fine; with its
+        // horizontal hole on a (vertical) plate hole: impossible.
+        let hole = |name: &str| FeaturePair {
+            kind: RelationKind::Colinear,
+            fa: axis(tp, "hole_r5_c5"),
+            fb: axis(tc, name),
+        };
+        assert!(cache.compatible(&cat.types, plate, cube, on_bottom, hole("hole_z")));
+        assert!(!cache.compatible(&cat.types, plate, cube, on_bottom, hole("hole_x")));
+    }
+
+    #[test]
+    fn two_holes_fit_two_holes_only_at_the_same_pitch() {
+        let cat = kit();
+        let (plate, stick) = (
+            cat.type_index("baseplate").unwrap(),
+            cat.type_index("stick5").unwrap(),
+        );
+        let (tp, ts) = (&cat.types[plate], &cat.types[stick]);
+        let pair = |p: &str, s: &str| FeaturePair {
+            kind: RelationKind::Colinear,
+            fa: axis(tp, p),
+            fb: axis(ts, s),
+        };
+        let mut cache = CompatCache::new();
+        // Stick holes 1 and 2 are 30 mm apart, as are plate holes c5 and c6 (and r5/r6:
+        // the free rotation about the axis turns the stick to either).
+        assert!(cache.compatible(
+            &cat.types,
+            plate,
+            stick,
+            pair("hole_r5_c5", "hole_1"),
+            pair("hole_r5_c6", "hole_2")
+        ));
+        assert!(cache.compatible(
+            &cat.types,
+            plate,
+            stick,
+            pair("hole_r5_c5", "hole_1"),
+            pair("hole_r6_c5", "hole_2")
+        ));
+        // 30 mm in the stick, 60 mm on the plate, or √2·30 diagonally: no.
+        assert!(!cache.compatible(
+            &cat.types,
+            plate,
+            stick,
+            pair("hole_r5_c5", "hole_1"),
+            pair("hole_r5_c7", "hole_2")
+        ));
+        assert!(!cache.compatible(
+            &cat.types,
+            plate,
+            stick,
+            pair("hole_r5_c5", "hole_1"),
+            pair("hole_r6_c6", "hole_2")
+        ));
+        // 60 mm in the stick (holes 1 and 3) on plate holes 60 apart: yes.
+        assert!(cache.compatible(
+            &cat.types,
+            plate,
+            stick,
+            pair("hole_r5_c5", "hole_1"),
+            pair("hole_r5_c7", "hole_3")
+        ));
+        assert!(cache.len() == 5);
+    }
+}
