@@ -11,7 +11,7 @@ use teachcell::eval::noise::observe;
 use teachcell::eval::paper::truth_relations;
 use teachcell::eval::tasks::{paper_tasks, random_assembly};
 use teachcell::graph::CompatCache;
-use teachcell::infer::{run, Method, Options, Prior, Problem};
+use teachcell::infer::{run, Incremental, Method, Options, Prior, Problem};
 use teachcell::scene::Scene;
 
 fn time_solve(
@@ -52,6 +52,38 @@ fn time_solve(
     )
 }
 
+/// One part added to a solved 50-part scene: the warm-started CEM update (the refinement,
+/// run on demand, is timed apart).
+fn incremental(cat: &teachcell::catalog::Catalog, quick: bool) {
+    let (mut update, mut finish) = (Vec::new(), Vec::new());
+    for seed in 0..if quick { 2 } else { 5 } {
+        let truth = random_assembly(cat, 51, 100 + seed).unwrap();
+        let s = observe(&truth, 2.0, 2.0, 200 + seed);
+        let (first, last) = s.parts.split_at(s.parts.len() - 1);
+        let mut inc = Incremental::new(
+            cat,
+            Scene {
+                parts: first.to_vec(),
+            },
+            Prior::ExactPair,
+            Options::default(),
+        );
+        let t = Instant::now();
+        inc.add(last[0].clone());
+        update.push(t.elapsed().as_secs_f64() * 1e3);
+        let t = Instant::now();
+        let _ = inc.outcome();
+        finish.push(t.elapsed().as_secs_f64() * 1e3);
+    }
+    println!(
+        "{:<18} {:>6} {:>12.2}   (refinement on demand: {:.2} ms)",
+        "add_to_50",
+        1,
+        median(&mut update),
+        median(&mut finish)
+    );
+}
+
 fn main() {
     let quick = std::env::args().any(|a| a == "quick");
     let reps = if quick { 1 } else { 5 };
@@ -68,6 +100,7 @@ fn main() {
         let (ms, f, nc) = time_solve(&cat, &scenes, reps);
         println!("{:<18} {:>6} {:>12.2} {:>8.3} {:>14}", t.name, n, ms, f, nc);
     }
+    incremental(&cat, quick);
     for n in [20usize, 50, 100] {
         let truth = random_assembly(&cat, n, n as u64).unwrap();
         let scenes: Vec<Scene> = (0..if quick { 1 } else { 3 })

@@ -251,3 +251,47 @@ fn infer_command_rejects_bad_input_with_status_2_naming_file_and_field() {
         .unwrap();
     assert_eq!(out.status.code(), Some(2));
 }
+
+/// Parts added one at a time to a warm graph end where a solve of the whole scene does:
+/// the same relations, all exact after refinement.
+#[test]
+fn incremental_updates_find_the_relations_of_a_full_solve() {
+    let cat = kit();
+    let tasks = paper_tasks(&cat).unwrap();
+    for t in tasks
+        .iter()
+        .filter(|t| ["t4_bridge", "t7_real_task", "t9_workshop"].contains(&t.name.as_str()))
+    {
+        let s = observe(&t.scene, 1.0, 1.0, 11);
+        let fixed = Scene {
+            parts: s.parts.iter().filter(|p| p.fixed).cloned().collect(),
+        };
+        let mut inc =
+            teachcell::infer::Incremental::new(&cat, fixed, Prior::ExactPair, Options::default());
+        for part in s.parts.iter().filter(|p| !p.fixed) {
+            inc.add(part.clone());
+        }
+        let o = inc.outcome();
+        let p = Problem::new(&cat, &s);
+        let truth = truth_relations(&p, &s);
+        let batch = run(
+            &p,
+            Method::Ag(Prior::ExactPair),
+            &Options::default(),
+            &mut CompatCache::new(),
+        );
+        assert!(o.converged, "{}: {:?}", t.name, o.warnings);
+        let (fi, fb) = (
+            f_measure(&o.relations, &truth).0,
+            f_measure(&batch.relations, &truth).0,
+        );
+        assert!(
+            fi >= fb - 0.05,
+            "{}: incremental F {fi} vs full {fb}",
+            t.name
+        );
+        for c in &o.relations {
+            assert!(p.relation_residual(c, &o.poses) <= EXACT_MM);
+        }
+    }
+}

@@ -48,7 +48,7 @@ impl PairGroup {
     }
 }
 
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Default)]
 pub struct Graph {
     pub candidates: Vec<Candidate>,
     pub groups: Vec<PairGroup>,
@@ -69,6 +69,15 @@ impl Graph {
     }
 }
 
+/// What building candidates needs besides the pair itself.
+pub struct BuildContext<'a> {
+    pub catalog: &'a Catalog,
+    pub scene: &'a Scene,
+    pub poses: &'a [Pose],
+    pub noise: &'a [PartNoise],
+    pub gate_k: f64,
+}
+
 /// Build candidates at `poses` with the given per-part noise, gated at `gate_k` sigmas.
 pub fn build(
     catalog: &Catalog,
@@ -78,85 +87,115 @@ pub fn build(
     gate_k: f64,
     cache: &mut CompatCache,
 ) -> Graph {
+    let ctx = BuildContext {
+        catalog,
+        scene,
+        poses,
+        noise,
+        gate_k,
+    };
     let n = scene.parts.len();
-    let world: Vec<WorldFeatures> = (0..n)
-        .map(|i| WorldFeatures::new(&catalog.types[scene.parts[i].type_index], &poses[i]))
-        .collect();
-    let mut candidates = Vec::new();
-    let mut groups = Vec::new();
-    let mut group_of = Vec::new();
-    let mut slot = Vec::new();
-    let mut plausible = Vec::new();
-    let coaxial: Vec<Vec<Vec<usize>>> = catalog.types.iter().map(contact::coaxial_shapes).collect();
+    let world: Vec<WorldFeatures> = (0..n).map(|i| world_of(&ctx, i)).collect();
+    let mut g = Graph::default();
     for a in 0..n {
         for b in a + 1..n {
-            if scene.parts[a].fixed && scene.parts[b].fixed {
-                continue;
-            }
-            let start = candidates.len();
-            for kind in [RelationKind::Coplanar, RelationKind::Colinear] {
-                let (fa_n, fb_n) = (world[a].count(kind), world[b].count(kind));
-                for fa in 0..fa_n {
-                    for fb in 0..fb_n {
-                        let pair = FeaturePair { kind, fa, fb };
-                        let e = errors::pair_errors(&world[a], &world[b], pair);
-                        if e.within_gate(&world[a], &noise[a], &world[b], &noise[b], pair, gate_k) {
-                            candidates.push(Candidate { a, b, pair });
-                        }
-                    }
-                }
-            }
-            if candidates.len() == start {
-                continue;
-            }
-            let members: Vec<usize> = (start..candidates.len()).collect();
-            let (ta, tb) = (scene.parts[a].type_index, scene.parts[b].type_index);
-            let mut edges = Vec::new();
-            for i in 0..members.len() {
-                for j in i + 1..members.len() {
-                    let (p1, p2) = (candidates[members[i]].pair, candidates[members[j]].pair);
-                    if !cache.compatible(&catalog.types, ta, tb, p1, p2) {
-                        edges.push((i, j));
-                    }
-                }
-            }
-            let cliques = clique_partition(members.len(), &edges);
-            let (type_a, type_b) = (&catalog.types[ta], &catalog.types[tb]);
-            let (mut exempt_a, mut exempt_b) = (Vec::new(), Vec::new());
-            for &m in &members {
-                let c = &candidates[m];
-                if c.pair.kind == RelationKind::Colinear {
-                    exempt_a.extend(coaxial[ta][c.pair.fa].iter().copied());
-                    exempt_b.extend(coaxial[tb][c.pair.fb].iter().copied());
-                }
-            }
-            for &m in &members {
-                let c = candidates[m];
-                // Observation noise left in the plane: two and a half deviations of the
-                // relative position.
-                let sigma = (noise[a].cov[(0, 0)] + noise[b].cov[(0, 0)]).sqrt();
-                let margin = 2.5 * sigma + 1.0;
-                plausible.push(contact::plausible(
-                    type_a, &world[a], type_b, &world[b], c.pair, &exempt_a, &exempt_b, margin,
-                ));
-            }
-            group_of.extend(std::iter::repeat_n(groups.len(), members.len()));
-            slot.extend(0..members.len());
-            groups.push(PairGroup {
-                a,
-                b,
-                members,
-                edges,
-                cliques,
-            });
+            g.add_pair(&ctx, &world, a, b, cache);
         }
     }
-    Graph {
-        candidates,
-        groups,
-        group_of,
-        slot,
-        plausible,
+    g
+}
+
+fn world_of(ctx: &BuildContext, i: usize) -> WorldFeatures {
+    WorldFeatures::new(
+        &ctx.catalog.types[ctx.scene.parts[i].type_index],
+        &ctx.poses[i],
+    )
+}
+
+impl Graph {
+    /// Add the candidates between part `k` (the scene's last part, just added) and every
+    /// part before it.
+    pub fn extend(&mut self, ctx: &BuildContext, k: usize, cache: &mut CompatCache) {
+        let world: Vec<WorldFeatures> = (0..=k).map(|i| world_of(ctx, i)).collect();
+        for a in 0..k {
+            self.add_pair(ctx, &world, a, k, cache);
+        }
+    }
+
+    fn add_pair(
+        &mut self,
+        ctx: &BuildContext,
+        world: &[WorldFeatures],
+        a: usize,
+        b: usize,
+        cache: &mut CompatCache,
+    ) {
+        let (scene, catalog, noise) = (ctx.scene, ctx.catalog, ctx.noise);
+        if scene.parts[a].fixed && scene.parts[b].fixed {
+            return;
+        }
+        let start = self.candidates.len();
+        for kind in [RelationKind::Coplanar, RelationKind::Colinear] {
+            for fa in 0..world[a].count(kind) {
+                for fb in 0..world[b].count(kind) {
+                    let pair = FeaturePair { kind, fa, fb };
+                    let e = errors::pair_errors(&world[a], &world[b], pair);
+                    if e.within_gate(&world[a], &noise[a], &world[b], &noise[b], pair, ctx.gate_k) {
+                        self.candidates.push(Candidate { a, b, pair });
+                    }
+                }
+            }
+        }
+        if self.candidates.len() == start {
+            return;
+        }
+        let members: Vec<usize> = (start..self.candidates.len()).collect();
+        let (ta, tb) = (scene.parts[a].type_index, scene.parts[b].type_index);
+        let mut edges = Vec::new();
+        for i in 0..members.len() {
+            for j in i + 1..members.len() {
+                let (p1, p2) = (
+                    self.candidates[members[i]].pair,
+                    self.candidates[members[j]].pair,
+                );
+                if !cache.compatible(&catalog.types, ta, tb, p1, p2) {
+                    edges.push((i, j));
+                }
+            }
+        }
+        let cliques = clique_partition(members.len(), &edges);
+        let (type_a, type_b) = (&catalog.types[ta], &catalog.types[tb]);
+        let (coax_a, coax_b) = (
+            contact::coaxial_shapes(type_a),
+            contact::coaxial_shapes(type_b),
+        );
+        let (mut exempt_a, mut exempt_b) = (Vec::new(), Vec::new());
+        for &m in &members {
+            let c = &self.candidates[m];
+            if c.pair.kind == RelationKind::Colinear {
+                exempt_a.extend(coax_a[c.pair.fa].iter().copied());
+                exempt_b.extend(coax_b[c.pair.fb].iter().copied());
+            }
+        }
+        // Observation noise left in the plane: two and a half deviations of the relative
+        // position.
+        let margin = 2.5 * (noise[a].cov[(0, 0)] + noise[b].cov[(0, 0)]).sqrt() + 1.0;
+        for &m in &members {
+            let c = self.candidates[m];
+            self.plausible.push(contact::plausible(
+                type_a, &world[a], type_b, &world[b], c.pair, &exempt_a, &exempt_b, margin,
+            ));
+        }
+        self.group_of
+            .extend(std::iter::repeat_n(self.groups.len(), members.len()));
+        self.slot.extend(0..members.len());
+        self.groups.push(PairGroup {
+            a,
+            b,
+            members,
+            edges,
+            cliques,
+        });
     }
 }
 

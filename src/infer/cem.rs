@@ -19,10 +19,13 @@ use crate::graph::{Candidate, CompatCache, Graph};
 use nalgebra::Matrix6;
 use std::collections::HashMap;
 
+/// The state of CEM: candidates, current poses and classification, and the relations
+/// the repair has banned.
 pub struct CemOutcome {
     pub poses: Vec<Pose>,
     pub graph: Graph,
     pub on: Vec<bool>,
+    pub banned: Vec<bool>,
     pub iterations: usize,
     pub settled: bool,
 }
@@ -145,46 +148,85 @@ pub fn gains(p: &Problem, graph: &Graph, x: &[Pose], on: &[bool], opts: &Options
 
 pub fn run(p: &Problem, opts: &Options, prior: Prior, cache: &mut CompatCache) -> CemOutcome {
     let noise = observation_noise(p);
-    let mut x: Vec<Pose> = p.obs.clone();
-    let graph = crate::graph::build(p.catalog, p.scene, &x, &noise, opts.gate_k, cache);
-    let mut on = vec![false; graph.candidates.len()];
-    let mut banned = vec![false; graph.candidates.len()];
-    // Parts enter in demonstration order, as they did on the table: each round classifies
-    // the candidates among the parts present so far (earlier decisions included, so they
-    // can be revised) and fits their poses. Later parts are then judged against poses
-    // the earlier relations have already sharpened, instead of all at once against raw
-    // observations, where alternatives a few millimetres apart look alike.
+    let graph = crate::graph::build(p.catalog, p.scene, &p.obs, &noise, opts.gate_k, cache);
+    let mut state = CemOutcome {
+        poses: p.obs.clone(),
+        on: vec![false; graph.candidates.len()],
+        banned: vec![false; graph.candidates.len()],
+        graph,
+        iterations: 0,
+        settled: false,
+    };
+    // Parts enter in demonstration order, as they did on the table, each judged against
+    // poses the earlier relations have already sharpened instead of all at once against
+    // raw observations, where alternatives a few millimetres apart look alike.
     let mut active: Vec<bool> = (0..p.n()).map(|i| p.var[i].is_none()).collect();
-    let order: Vec<usize> = (0..p.n()).filter(|&i| p.var[i].is_some()).collect();
-    for &k in &order {
-        active[k] = true;
-        enter_part(p, &graph, &mut x, &mut on, &banned, &active, k, prior, opts);
-        // The new part was fitted with the others held; only when that fit leaves one of
-        // its relations unsatisfied do the others move, in a joint fit and repair.
-        let strained = graph.candidates.iter().zip(&on).any(|(c, &o)| {
-            o && (c.a == k || c.b == k) && p.relation_residual(c, &x) > opts.inconsistent_mm
-        });
-        if strained {
-            let sub = p.restricted(&active);
-            m_step(&sub, &mut x, &chosen(&graph, &on), opts.sigma_rel, 30);
-            repair(&sub, &graph, &mut x, &mut on, &mut banned, opts);
+    for k in 0..p.n() {
+        if p.var[k].is_some() {
+            active[k] = true;
+            admit(p, &mut state, &active, k, prior, opts);
         }
     }
-    let mut iterations = 0;
-    let mut settled = false;
+    settle(p, &mut state, prior, opts);
+    state
+}
+
+/// Part `k` joins the parts in `active`: its relations are decided (`enter_part`), and
+/// only when its fit, the others held, leaves one of them unsatisfied do the others move,
+/// in a joint fit and repair.
+pub fn admit(
+    p: &Problem,
+    s: &mut CemOutcome,
+    active: &[bool],
+    k: usize,
+    prior: Prior,
+    opts: &Options,
+) {
+    enter_part(
+        p,
+        &s.graph,
+        &mut s.poses,
+        &mut s.on,
+        &s.banned,
+        active,
+        k,
+        prior,
+        opts,
+    );
+    let strained = s.graph.candidates.iter().zip(&s.on).any(|(c, &o)| {
+        o && (c.a == k || c.b == k) && p.relation_residual(c, &s.poses) > opts.inconsistent_mm
+    });
+    if strained {
+        let sub = p.restricted(active);
+        m_step(
+            &sub,
+            &mut s.poses,
+            &chosen(&s.graph, &s.on),
+            opts.sigma_rel,
+            30,
+        );
+        repair(&sub, &s.graph, &mut s.poses, &mut s.on, &mut s.banned, opts);
+    }
+}
+
+/// Global CEM rounds over every part until the classification stops changing.
+pub fn settle(p: &Problem, s: &mut CemOutcome, prior: Prior, opts: &Options) {
+    s.settled = false;
     for _ in 0..opts.max_cem_iterations {
-        iterations += 1;
-        if !round(p, &graph, &mut x, &mut on, &mut banned, None, prior, opts) {
-            settled = true;
+        s.iterations += 1;
+        if !round(
+            p,
+            &s.graph,
+            &mut s.poses,
+            &mut s.on,
+            &mut s.banned,
+            None,
+            prior,
+            opts,
+        ) {
+            s.settled = true;
             break;
         }
-    }
-    CemOutcome {
-        poses: x,
-        graph,
-        on,
-        iterations,
-        settled,
     }
 }
 

@@ -8,11 +8,14 @@ pub mod cem;
 mod classes;
 #[doc(hidden)]
 pub mod classify;
+mod incremental;
 mod mstep;
 mod problem;
 mod rdv;
 mod refine;
 mod sparse;
+
+pub use incremental::Incremental;
 
 pub use classes::{exact_relations, spanning};
 pub use classify::Prior;
@@ -112,6 +115,12 @@ pub fn run(p: &Problem, method: Method, opts: &Options, cache: &mut CompatCache)
 
 fn run_ag(p: &Problem, prior: Prior, opts: &Options, cache: &mut CompatCache) -> Outcome {
     let cem = cem::run(p, opts, prior, cache);
+    finish_ag(p, &cem, opts)
+}
+
+/// AG's refinement of a CEM state: eq. 10 with the chosen relations, dropping the one left
+/// worst while the set cannot hold together, then every relation that holds exactly.
+fn finish_ag(p: &Problem, cem: &cem::CemOutcome, opts: &Options) -> Outcome {
     let mut warnings = Vec::new();
     if !cem.settled {
         warnings.push(format!(

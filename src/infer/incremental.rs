@@ -1,0 +1,83 @@
+//! The assembly graph kept up to date as a demonstration goes on: each new part enters a
+//! solved graph, warm-started — its candidates join, its relations are decided against the
+//! parts already there, and CEM rounds (free to revise earlier relations) settle the whole —
+//! so the current relations are known after every part. The refinement runs on demand.
+
+use super::cem::{admit, observation_noise, settle, CemOutcome};
+use super::{finish_ag, Options, Outcome, Prior, Problem};
+use crate::catalog::Catalog;
+use crate::graph::{BuildContext, Candidate, CompatCache};
+use crate::scene::{Scene, ScenePart};
+
+pub struct Incremental<'c> {
+    catalog: &'c Catalog,
+    scene: Scene,
+    prior: Prior,
+    opts: Options,
+    cache: CompatCache,
+    state: CemOutcome,
+}
+
+impl<'c> Incremental<'c> {
+    /// Solve `scene` (its fixed parts and any parts already placed) from scratch.
+    pub fn new(catalog: &'c Catalog, scene: Scene, prior: Prior, opts: Options) -> Self {
+        let mut cache = CompatCache::new();
+        let state = {
+            let p = Problem::new(catalog, &scene);
+            super::cem::run(&p, &opts, prior, &mut cache)
+        };
+        Incremental {
+            catalog,
+            scene,
+            prior,
+            opts,
+            cache,
+            state,
+        }
+    }
+
+    /// Add one part, as observed, and update the graph.
+    pub fn add(&mut self, part: ScenePart) {
+        self.scene.parts.push(part);
+        let k = self.scene.parts.len() - 1;
+        let p = Problem::new(self.catalog, &self.scene);
+        self.state.poses.push(p.obs[k]);
+        let noise = observation_noise(&p);
+        let ctx = BuildContext {
+            catalog: self.catalog,
+            scene: &self.scene,
+            poses: &self.state.poses,
+            noise: &noise,
+            gate_k: self.opts.gate_k,
+        };
+        self.state.graph.extend(&ctx, k, &mut self.cache);
+        let n = self.state.graph.candidates.len();
+        self.state.on.resize(n, false);
+        self.state.banned.resize(n, false);
+        let active = vec![true; p.n()];
+        admit(&p, &mut self.state, &active, k, self.prior, &self.opts);
+        settle(&p, &mut self.state, self.prior, &self.opts);
+    }
+
+    /// The relations CEM currently holds to be true.
+    pub fn relations(&self) -> Vec<Candidate> {
+        self.state
+            .graph
+            .candidates
+            .iter()
+            .zip(&self.state.on)
+            .filter(|(_, &o)| o)
+            .map(|(c, _)| *c)
+            .collect()
+    }
+
+    pub fn scene(&self) -> &Scene {
+        &self.scene
+    }
+
+    /// Refine the current state into a result (eq. 10 and the exact relations).
+    pub fn outcome(&self) -> Outcome {
+        let p = Problem::new(self.catalog, &self.scene);
+        finish_ag(&p, &self.state, &self.opts)
+    }
+}
