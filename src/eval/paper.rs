@@ -19,6 +19,8 @@ pub const TRIALS: u64 = 5;
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Column {
     Method(Method),
+    /// The paper's AG as published: clique prior, no contact prior.
+    AgPaper,
     Limit,
 }
 
@@ -29,15 +31,17 @@ impl Column {
             Column::Method(Method::Ag(Prior::ExactPair)) => "AG",
             Column::Method(Method::Ag(Prior::Cliques)) => "AG-cl",
             Column::Method(Method::Ag(Prior::Independent)) => "IND",
+            Column::AgPaper => "AG-pp",
             Column::Limit => "LIMIT",
         }
     }
 }
 
-pub const COLUMNS: [Column; 5] = [
+pub const COLUMNS: [Column; 6] = [
     Column::Method(Method::Rdv),
     Column::Method(Method::Ag(Prior::ExactPair)),
     Column::Method(Method::Ag(Prior::Cliques)),
+    Column::AgPaper,
     Column::Method(Method::Ag(Prior::Independent)),
     Column::Limit,
 ];
@@ -87,6 +91,14 @@ pub fn evaluate(
     let (poses, found, converged, residual) = match column {
         Column::Method(m) => {
             let o = run(&p, m, opts, cache);
+            (o.poses, o.relations, o.converged, o.max_relation_residual)
+        }
+        Column::AgPaper => {
+            let paper = Options {
+                contact_prior: false,
+                ..opts.clone()
+            };
+            let o = run(&p, Method::Ag(Prior::Cliques), &paper, cache);
             (o.poses, o.relations, o.converged, o.max_relation_residual)
         }
         Column::Limit => {
