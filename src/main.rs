@@ -65,6 +65,12 @@ enum EvalCommand {
         #[arg(long)]
         catalog: Option<PathBuf>,
     },
+    /// The same tables on the second kit's tasks (a different catalogue: other shapes,
+    /// other feature names), to show nothing depends on the first kit.
+    Kit2 {
+        #[arg(long, default_value = "tests/data/kit2.toml")]
+        catalog: PathBuf,
+    },
 }
 
 /// Bad input (exit 2) as opposed to any other failure (exit 1).
@@ -137,16 +143,25 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             }
             Ok(())
         }
-        Command::Eval {
-            what: EvalCommand::Paper { catalog },
-        } => {
-            let cat = match catalog {
-                Some(p) => load_catalog(&p)?,
-                None => parse_catalog(DEFAULT_CATALOG, "config/parts.toml (built in)")
-                    .map_err(|e| BadInput(e.to_string()))?,
+        Command::Eval { what } => {
+            let (cat, tasks) = match what {
+                EvalCommand::Paper { catalog } => {
+                    let cat = match catalog {
+                        Some(p) => load_catalog(&p)?,
+                        None => parse_catalog(DEFAULT_CATALOG, "config/parts.toml (built in)")
+                            .map_err(|e| BadInput(e.to_string()))?,
+                    };
+                    let tasks = teachcell::eval::tasks::paper_tasks(&cat)
+                        .map_err(|e| BadInput(e.to_string()))?;
+                    (cat, tasks)
+                }
+                EvalCommand::Kit2 { catalog } => {
+                    let cat = load_catalog(&catalog)?;
+                    let tasks = teachcell::eval::tasks::kit2_tasks(&cat)
+                        .map_err(|e| BadInput(e.to_string()))?;
+                    (cat, tasks)
+                }
             };
-            let tasks =
-                teachcell::eval::tasks::paper_tasks(&cat).map_err(|e| BadInput(e.to_string()))?;
             let columns = teachcell::eval::paper::COLUMNS;
             let report =
                 teachcell::eval::paper::run_paper(&cat, &tasks, &columns, &Options::default());

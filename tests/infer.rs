@@ -162,18 +162,19 @@ fn mean_f(
         / n as f64
 }
 
-/// In the bolted stick the screw tip ends 2 mm below the plate's top face: at 1 mm noise
-/// the greedy choice takes the tip as sitting on the plate, which contradicts the head
-/// seated on the stick. AG sees the contradiction and revises; RDV cannot.
+/// The washer trap: two 4 mm washers stacked on a stick under a screw head. At 2 mm noise
+/// a per-part threshold takes a washer's face as lying on both faces of the one below —
+/// contradictory relations that RDV keeps and cannot satisfy; AG sees the contradiction
+/// (the two faces are parallel, 4 mm apart) and keeps the one that fits.
 #[test]
 fn ag_beats_rdv_where_the_greedy_choice_is_wrong() {
     let cat = kit();
     let tasks = paper_tasks(&cat).unwrap();
-    let task = tasks.iter().find(|t| t.name == "t3_bolted_stick").unwrap();
-    let ag = mean_f(&cat, &task.scene, Method::Ag(Prior::ExactPair), 1.0, 0..5);
-    let rdv = mean_f(&cat, &task.scene, Method::Rdv, 1.0, 0..5);
-    assert!(ag > rdv, "AG {ag} vs RDV {rdv}");
-    assert!(ag >= 0.95, "AG {ag}");
+    let task = tasks.iter().find(|t| t.name == "t5_washer_trap").unwrap();
+    let ag = mean_f(&cat, &task.scene, Method::Ag(Prior::ExactPair), 2.0, 0..5);
+    let rdv = mean_f(&cat, &task.scene, Method::Rdv, 2.0, 0..5);
+    assert!(ag > rdv + 0.05, "AG {ag} vs RDV {rdv}");
+    assert!(ag >= 0.9, "AG {ag}");
 }
 
 #[test]
