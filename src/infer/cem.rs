@@ -292,26 +292,13 @@ fn enter_part(
                 best = Some((c, gain));
             }
         }
-        let Some((c, gbest)) = best else { break };
-        if trace_enabled() {
-            eprintln!("enter {k}: take {:?} gain {gbest:.2}", graph.candidates[c]);
-        }
+        let Some((c, _)) = best else { break };
         taken.push(c);
         on[c] = true;
         let rels: Vec<Candidate> = taken.iter().map(|&t| graph.candidates[t]).collect();
         let mut xs = x.to_vec();
-        let rep = m_step(&local, &mut xs, &rels, opts.sigma_rel, 30);
+        m_step(&local, &mut xs, &rels, opts.sigma_rel, 30);
         x[k] = xs[k];
-        if trace_enabled() {
-            let worst = rels
-                .iter()
-                .map(|r| p.relation_residual(r, x))
-                .fold(0.0, f64::max);
-            eprintln!(
-                "enter {k}: refit {} iterations, cost {:.3}, worst residual {worst:.2e}",
-                rep.iterations, rep.cost
-            );
-        }
         info = information(p, k);
         for r in &rels {
             rows.clear();
@@ -382,13 +369,6 @@ fn round(
         }
     }
     let next = classify(graph, &g, prior);
-    if trace_enabled() {
-        for (k, c) in graph.candidates.iter().enumerate() {
-            if on[k] != next[k] {
-                eprintln!("flip {:?} gain {:.2} -> {}", c, g[k], next[k]);
-            }
-        }
-    }
     if next == *on {
         return false;
     }
@@ -435,15 +415,6 @@ fn repair(
             .collect();
         if unsatisfied.is_empty() {
             return;
-        }
-        if trace_enabled() {
-            for &k in &unsatisfied {
-                eprintln!(
-                    "unsatisfied {:?} {:.4}",
-                    graph.candidates[k],
-                    p.relation_residual(&graph.candidates[k], x)
-                );
-            }
         }
         let mut parts: Vec<usize> = unsatisfied
             .iter()
@@ -505,17 +476,9 @@ fn repair(
         }
         let Some((drop, _, xs)) = best else { return };
         for &k in &drop {
-            if trace_enabled() {
-                eprintln!("repair: dropping and banning {:?}", graph.candidates[k]);
-            }
             on[k] = false;
             banned[k] = true;
         }
         *x = xs;
     }
-}
-
-/// Debug trace of the CEM rounds (TEACHCELL_TRACE=1), for development.
-pub(crate) fn trace_enabled() -> bool {
-    std::env::var_os("TEACHCELL_TRACE").is_some()
 }

@@ -9,8 +9,6 @@ use crate::graph::Candidate;
 use nalgebra::DVector;
 
 pub struct MStepReport {
-    #[allow(dead_code)] // kept for traces and benchmarks
-    pub iterations: usize,
     pub cost: f64,
 }
 
@@ -59,16 +57,11 @@ pub fn m_step(
     let mut rows = Vec::new();
     let mut lambda = 1e-6;
     let mut current = cost(p, x, on, w, &mut rows);
-    let mut iterations = 0;
     if n == 0 {
-        return MStepReport {
-            iterations,
-            cost: current,
-        };
+        return MStepReport { cost: current };
     }
     let mut g = DVector::zeros(n);
     for _ in 0..max_iter {
-        iterations += 1;
         let mut h = BlockSym::new(p.nvars);
         g.fill(0.0);
         p.obs_normal_equations(x, &mut h, &mut g);
@@ -93,10 +86,7 @@ pub fn m_step(
                 lambda = (lambda * 0.3).max(1e-12);
                 improved = true;
                 if gain <= 1e-10 * (1.0 + current) || delta.amax() < 1e-10 {
-                    return MStepReport {
-                        iterations,
-                        cost: current,
-                    };
+                    return MStepReport { cost: current };
                 }
                 break;
             }
@@ -106,8 +96,5 @@ pub fn m_step(
             break;
         }
     }
-    MStepReport {
-        iterations,
-        cost: current,
-    }
+    MStepReport { cost: current }
 }
