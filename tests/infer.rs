@@ -296,3 +296,91 @@ fn incremental_updates_find_the_relations_of_a_full_solve() {
         }
     }
 }
+
+/// Every malformed catalogue and scene of the reader tests, fed to the command: exit
+/// status 2, one message naming the file, no panic.
+#[test]
+fn infer_command_gives_status_2_for_every_malformed_input() {
+    let good_catalog = "tests/data/formats/catalog.toml";
+    let good_scene = "tests/data/formats/scene.json";
+    let mut seen = 0;
+    for entry in std::fs::read_dir("tests/data/formats/bad").unwrap() {
+        let path = entry.unwrap().path();
+        let name = path.file_name().unwrap().to_string_lossy().to_string();
+        let (catalog, scene) = match path.extension().and_then(|e| e.to_str()) {
+            Some("toml") => (path.to_string_lossy().to_string(), good_scene.to_string()),
+            Some("json") if !name.starts_with("result") => {
+                (good_catalog.to_string(), path.to_string_lossy().to_string())
+            }
+            _ => continue,
+        };
+        let out = Command::new(env!("CARGO_BIN_EXE_teachcell"))
+            .args(["infer", "--catalog", &catalog, "--scene", &scene])
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{name}: {err}");
+        assert!(
+            err.contains(&name),
+            "{name}: message does not name the file: {err}"
+        );
+        assert!(!err.contains("panicked"), "{name}: {err}");
+        assert_eq!(err.lines().count(), 1, "{name}: not one message: {err}");
+        seen += 1;
+    }
+    assert!(seen >= 20, "only {seen} malformed inputs found");
+}
+
+/// A scene with no fixed part, and one whose only non-fixed part touches nothing: both
+/// solve, the lone part stays at its observation.
+#[test]
+fn scenes_without_fixed_parts_or_relations_solve() {
+    let cat = kit();
+    let cube = |id: &str, x: f64| ScenePart {
+        id: id.into(),
+        type_name: "cube".into(),
+        type_index: cat.type_index("cube").unwrap(),
+        fixed: false,
+        world_from_part: Isometry3::from_parts(
+            Translation3::new(x, 3.0, 15.4),
+            UnitQuaternion::from_euler_angles(0.01, -0.02, 0.3),
+        ),
+        sigma_t: 2.0,
+        sigma_r_deg: 2.0,
+        truth: None,
+    };
+    let mut cache = CompatCache::new();
+    let lone = Scene {
+        parts: vec![cube("a", 0.0)],
+    };
+    let p = Problem::new(&cat, &lone);
+    let o = run(
+        &p,
+        Method::Ag(Prior::ExactPair),
+        &Options::default(),
+        &mut cache,
+    );
+    assert!(o.converged && o.relations.is_empty());
+    assert!(
+        (o.poses[0].translation.vector - lone.parts[0].world_from_part.translation.vector).norm()
+            < 1e-12
+    );
+    // Two cubes side by side, 30.4 mm apart, no plate: their faces meet.
+    let pair = Scene {
+        parts: vec![cube("a", 0.0), cube("b", 30.4)],
+    };
+    let p = Problem::new(&cat, &pair);
+    for m in [
+        Method::Ag(Prior::ExactPair),
+        Method::Ag(Prior::Cliques),
+        Method::Ag(Prior::Independent),
+        Method::Rdv,
+    ] {
+        let o = run(&p, m, &Options::default(), &mut cache);
+        assert!(o.converged, "{m:?}: {:?}", o.warnings);
+        assert!(!o.relations.is_empty(), "{m:?}");
+        for c in &o.relations {
+            assert!(p.relation_residual(c, &o.poses) <= EXACT_MM);
+        }
+    }
+}
