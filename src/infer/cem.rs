@@ -60,36 +60,60 @@ fn information(p: &Problem, i: usize) -> Matrix6<f64> {
 fn relation_information(
     rows: &[Row],
     for_a: bool,
-    cov_other: &Matrix6<f64>,
+    other: &CovFactor,
     sigma_rel: f64,
 ) -> Matrix6<f64> {
-    let m = rows.len();
-    let mut j_own = nalgebra::DMatrix::zeros(m, 6);
-    let mut j_other = nalgebra::DMatrix::zeros(m, 6);
-    for (i, r) in rows.iter().enumerate() {
+    // Jᵀ(σ²I + J_o Σ J_oᵀ)⁻¹J by Woodbury with Σ = L Lᵀ, so that only 6 × 6 matrices are
+    // formed however many rows the relation has.
+    let s2 = sigma_rel * sigma_rel;
+    let (mut ata, mut atu, mut utu) = (Matrix6::zeros(), Matrix6::zeros(), Matrix6::zeros());
+    let other_exact = other.0.is_none();
+    let l = other.0.unwrap_or_else(Matrix6::zeros);
+    for r in rows {
         let (own, other) = if for_a {
             (&r.ja, &r.jb)
         } else {
             (&r.jb, &r.ja)
         };
-        j_own.row_mut(i).copy_from(own);
-        j_other.row_mut(i).copy_from(other);
+        let a = own.transpose();
+        ata += a * own;
+        if !other_exact {
+            let u = l.transpose() * other.transpose();
+            atu += a * u.transpose();
+            utu += u * u.transpose();
+        }
     }
-    let cov_o = nalgebra::DMatrix::from_fn(6, 6, |i, j| cov_other[(i, j)]);
-    let mut noise = &j_other * cov_o * j_other.transpose();
-    for i in 0..m {
-        noise[(i, i)] += sigma_rel * sigma_rel;
+    if other_exact {
+        return ata / s2;
     }
-    let Some(chol) = noise.cholesky() else {
-        return Matrix6::zeros();
-    };
-    let info = j_own.transpose() * chol.solve(&j_own);
-    Matrix6::from_fn(|i, j| info[(i, j)])
+    match (utu + Matrix6::identity() * s2).try_inverse() {
+        Some(mid) => (ata - atu * mid * atu.transpose()) / s2,
+        None => Matrix6::zeros(),
+    }
+}
+
+/// A square-root factor L of a part's pose covariance (Σ = L Lᵀ); None for an exact pose.
+#[derive(Debug, Clone, Copy)]
+pub struct CovFactor(Option<Matrix6<f64>>);
+
+impl CovFactor {
+    pub fn of(cov: &Matrix6<f64>) -> Self {
+        if cov.iter().all(|v| *v == 0.0) {
+            return CovFactor(None);
+        }
+        let eig = cov.symmetric_eigen();
+        let mut l = eig.eigenvectors;
+        for (c, lambda) in eig.eigenvalues.iter().enumerate() {
+            l.column_mut(c).scale_mut(lambda.max(0.0).sqrt());
+        }
+        CovFactor(Some(l))
+    }
 }
 
 /// Gains of every candidate at poses x given the chosen set `on`.
 pub fn gains(p: &Problem, graph: &Graph, x: &[Pose], on: &[bool], opts: &Options) -> Vec<f64> {
     let first = posterior(p, graph, x, on, opts);
+    let factors: Vec<CovFactor> = first.iter().map(|n| CovFactor::of(&n.cov)).collect();
     let mut total: Vec<Matrix6<f64>> = (0..p.n()).map(|i| information(p, i)).collect();
     let mut by_group: HashMap<(usize, usize), Matrix6<f64>> = HashMap::new();
     let mut rows: Vec<Row> = Vec::new();
@@ -99,8 +123,8 @@ pub fn gains(p: &Problem, graph: &Graph, x: &[Pose], on: &[bool], opts: &Options
         }
         rows.clear();
         p.relation_rows(c, x, &mut rows);
-        let ia = relation_information(&rows, true, &first[c.b].cov, opts.sigma_rel);
-        let ib = relation_information(&rows, false, &first[c.a].cov, opts.sigma_rel);
+        let ia = relation_information(&rows, true, &factors[c.b], opts.sigma_rel);
+        let ib = relation_information(&rows, false, &factors[c.a], opts.sigma_rel);
         let g = graph.group_of[k];
         total[c.a] += ia;
         total[c.b] += ib;
@@ -261,6 +285,15 @@ fn enter_part(
                 && active[cand.b]
         })
         .collect();
+    // Square-root factors of the partners' covariances, each computed once.
+    let mut factors: Vec<CovFactor> = vec![CovFactor(None); p.n()];
+    for &c in &mine {
+        let cand = &graph.candidates[c];
+        let j = if cand.a == k { cand.b } else { cand.a };
+        if factors[j].0.is_none() {
+            factors[j] = CovFactor::of(&others[j].cov);
+        }
+    }
     let local = p.only_free(k);
     let mut taken: Vec<usize> = Vec::new();
     let mut info = information(p, k);
@@ -304,7 +337,7 @@ fn enter_part(
             rows.clear();
             p.relation_rows(r, x, &mut rows);
             let other = if r.a == k { r.b } else { r.a };
-            info += relation_information(&rows, r.a == k, &others[other].cov, opts.sigma_rel);
+            info += relation_information(&rows, r.a == k, &factors[other], opts.sigma_rel);
         }
     }
 }
@@ -480,5 +513,43 @@ fn repair(
             banned[k] = true;
         }
         *x = xs;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::RowVector6;
+
+    #[test]
+    fn relation_information_matches_the_direct_formula() {
+        let rows: Vec<Row> = (0..8)
+            .map(|i| {
+                let f = i as f64;
+                Row {
+                    r: 0.0,
+                    ja: RowVector6::new(1.0, 0.2 * f, -0.1, 0.3, f.sin(), 0.5),
+                    jb: RowVector6::new(-1.0, 0.1, 0.2 * f, f.cos(), -0.3, 0.05 * f),
+                }
+            })
+            .collect();
+        let b = Matrix6::from_fn(|i, j| ((i * 7 + j * 3) % 5) as f64 * 0.1);
+        let cov = b * b.transpose() + Matrix6::identity() * 0.01;
+        let sigma = 0.05;
+        let fast = relation_information(&rows, true, &CovFactor::of(&cov), sigma);
+        let m = rows.len();
+        let ja = nalgebra::DMatrix::from_fn(m, 6, |i, j| rows[i].ja[j]);
+        let jb = nalgebra::DMatrix::from_fn(m, 6, |i, j| rows[i].jb[j]);
+        let cov_d = nalgebra::DMatrix::from_fn(6, 6, |i, j| cov[(i, j)]);
+        let noise =
+            &jb * cov_d * jb.transpose() + nalgebra::DMatrix::identity(m, m) * sigma * sigma;
+        let direct = ja.transpose() * noise.try_inverse().unwrap() * &ja;
+        for i in 0..6 {
+            for j in 0..6 {
+                assert!(
+                    (fast[(i, j)] - direct[(i, j)]).abs() < 1e-6 * (1.0 + direct[(i, j)].abs())
+                );
+            }
+        }
     }
 }

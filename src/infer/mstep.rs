@@ -52,6 +52,11 @@ pub fn m_step(
     sigma_rel: f64,
     max_iter: usize,
 ) -> MStepReport {
+    // Only a spanning set of each class of relations: the same constraints, but a class of
+    // k flush faces couples k parts in a star instead of all k² pairs, which keeps the
+    // normal equations sparse.
+    let spanning = super::classes::spanning(p, on);
+    let on = spanning.as_slice();
     let n = 6 * p.nvars;
     let w = 1.0 / (sigma_rel * sigma_rel);
     let mut rows = Vec::new();
