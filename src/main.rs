@@ -146,19 +146,22 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Eval { what } => {
             let (cat, tasks) = match what {
                 EvalCommand::Paper { catalog } => {
+                    let shown = catalog
+                        .clone()
+                        .unwrap_or_else(|| PathBuf::from("config/parts.toml (built in)"));
                     let cat = match catalog {
                         Some(p) => load_catalog(&p)?,
                         None => parse_catalog(DEFAULT_CATALOG, "config/parts.toml (built in)")
                             .map_err(|e| BadInput(e.to_string()))?,
                     };
                     let tasks = teachcell::eval::tasks::paper_tasks(&cat)
-                        .map_err(|e| BadInput(e.to_string()))?;
+                        .map_err(|e| BadInput(format!("{}: {e}", shown.display())))?;
                     (cat, tasks)
                 }
                 EvalCommand::Kit2 { catalog } => {
                     let cat = load_catalog(&catalog)?;
                     let tasks = teachcell::eval::tasks::kit2_tasks(&cat)
-                        .map_err(|e| BadInput(e.to_string()))?;
+                        .map_err(|e| BadInput(format!("{}: {e}", catalog.display())))?;
                     (cat, tasks)
                 }
             };

@@ -384,3 +384,96 @@ fn scenes_without_fixed_parts_or_relations_solve() {
         }
     }
 }
+
+/// A part that touches nothing, among more parts than the dense solver takes: the others'
+/// relations all survive the refinement (its restoration system has a block no constraint
+/// touches).
+#[test]
+fn a_part_touching_nothing_leaves_the_others_relations_alone() {
+    let cat = kit();
+    let mut parts = vec![ScenePart {
+        id: "plate".into(),
+        type_name: "baseplate".into(),
+        type_index: cat.type_index("baseplate").unwrap(),
+        fixed: true,
+        world_from_part: Isometry3::identity(),
+        sigma_t: 2.0,
+        sigma_r_deg: 2.0,
+        truth: None,
+    }];
+    let cube = cat.type_index("cube").unwrap();
+    for k in 0..17 {
+        let (x, y) = (
+            -120.0 + 60.0 * (k % 5) as f64,
+            -120.0 + 60.0 * (k / 5) as f64,
+        );
+        let truth = Isometry3::translation(x, y, 15.0);
+        parts.push(ScenePart {
+            id: format!("cube{k}"),
+            type_name: "cube".into(),
+            type_index: cube,
+            fixed: false,
+            world_from_part: truth,
+            sigma_t: 1.0,
+            sigma_r_deg: 1.0,
+            truth: Some(truth),
+        });
+    }
+    let floater = Isometry3::from_parts(
+        Translation3::new(0.0, 0.0, 300.0),
+        UnitQuaternion::from_euler_angles(0.65, 0.2, 0.1),
+    );
+    parts.push(ScenePart {
+        id: "floater".into(),
+        world_from_part: floater,
+        truth: Some(floater),
+        ..parts[1].clone()
+    });
+    let s = observe(&Scene { parts }, 1.0, 1.0, 5);
+    let p = Problem::new(&cat, &s);
+    let o = run(
+        &p,
+        Method::Ag(Prior::ExactPair),
+        &Options::default(),
+        &mut CompatCache::new(),
+    );
+    assert!(o.converged && o.warnings.is_empty(), "{:?}", o.warnings);
+    let truth = truth_relations(&p, &s);
+    assert!(
+        f_measure(&o.relations, &truth).0 > 0.95,
+        "{} of {} relations",
+        o.relations.len(),
+        truth.len()
+    );
+}
+
+/// A quaternion accepted as unit to 1e-6 (formats.md §0) is still made unit before use: a
+/// cube turned 90° about x, observed with |q| = 1 + 8.8e-7, rests exactly on the plate.
+#[test]
+fn quaternions_at_the_edge_of_the_unit_tolerance_give_exact_results() {
+    let scene_path = tmp("edge_q.json");
+    std::fs::write(
+        &scene_path,
+        r#"{"format":"teachcell.scene/1","parts":[
+            {"id":"plate","type":"baseplate","fixed":true,"pose":{"t":[0,0,0],"q":[1,0,0,0]}},
+            {"id":"cube1","type":"cube","observed":{"t":[14.2,3.1,15.6],"q":[0.7071074,0.7071074,0,0]},
+             "sigma_t":2,"sigma_r":2}]}"#,
+    )
+    .unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_teachcell"))
+        .args(["infer", "--catalog", "config/parts.toml", "--scene"])
+        .arg(&scene_path)
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    let r = parse_result(&String::from_utf8_lossy(&out.stdout), "stdout").unwrap();
+    assert!(r.converged && r.warnings.is_empty(), "{:?}", r.warnings);
+    let z = r.parts[1].world_from_part.translation.vector.z;
+    assert!((z - 15.0).abs() < 1e-6, "z = {z}");
+    assert!(r
+        .relations
+        .iter()
+        .any(|rel| rel.a.feature == "top" && rel.a.part == "plate"));
+    let q = r.parts[1].world_from_part.rotation.into_inner();
+    assert!((q.norm() - 1.0).abs() < 1e-12);
+}

@@ -331,13 +331,9 @@ impl<'t> Cx<'t> {
             None => None,
         };
 
-        // A part is rendered, collided and classified by its shapes, so it needs at least one.
+        // formats.md §1 makes no shape required: a part without one is not rendered and
+        // collides with nothing, but its features still take part in inference.
         let shape_nodes = self.tables(part, "shape")?;
-        if shape_nodes.is_empty() {
-            let path = format!("{}.shape", part.path);
-            let line = self.field(part, "shape")?.map_or(part.line, |n| n.line);
-            return self.err(&path, line, "a part type needs at least one shape");
-        }
         let shapes = shape_nodes
             .iter()
             .map(|s| self.shape(s))

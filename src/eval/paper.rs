@@ -191,7 +191,7 @@ fn table(
 ) {
     let w = 7;
     let _ = writeln!(out, "{title}");
-    let _ = write!(out, "{:<10}", "Noise");
+    let _ = write!(out, "{:<18}", "Noise");
     for l in 0..LEVELS.len() {
         let _ = write!(
             out,
@@ -201,7 +201,7 @@ fn table(
         );
     }
     let _ = writeln!(out);
-    let _ = write!(out, "{:<10}", "Method");
+    let _ = write!(out, "{:<18}", "Method");
     for _ in 0..LEVELS.len() {
         for c in columns {
             let _ = write!(out, "{:>w$}", c.label());
@@ -211,7 +211,7 @@ fn table(
     let _ = writeln!(out);
     let mut sums = vec![vec![0.0; columns.len()]; LEVELS.len()];
     for (ti, name) in r.tasks.iter().enumerate() {
-        let _ = write!(out, "{:<10}", name);
+        let _ = write!(out, "{:<18}", name);
         for (l, level_sums) in sums.iter_mut().enumerate() {
             for (ci, sum) in level_sums.iter_mut().enumerate() {
                 let v = value(&r.cells[ti][l][ci]);
@@ -222,7 +222,7 @@ fn table(
         }
         let _ = writeln!(out);
     }
-    let _ = write!(out, "{:<10}", "Mean");
+    let _ = write!(out, "{:<18}", "Mean");
     for s in &sums {
         for v in s {
             let _ = write!(out, "{:>w$.digits$}", v / r.tasks.len() as f64);

@@ -65,33 +65,33 @@ pub fn spanning(p: &Problem, chosen: &[Candidate]) -> Vec<Candidate> {
             .find(|&m| p.var[nodes[m].0].is_none())
             .unwrap_or(members[0]);
         for &m in members {
-            let (pr, kind, fr) = nodes[root];
-            let (pm, _, fm) = nodes[m];
-            if pm == pr || (p.var[pm].is_none() && p.var[pr].is_none()) {
+            if m == root {
                 continue;
             }
-            let c = if pr < pm {
-                Candidate {
-                    a: pr,
-                    b: pm,
-                    pair: FeaturePair {
-                        kind,
-                        fa: fr,
-                        fb: fm,
-                    },
-                }
+            // Joined to the root; a member on the root's own part (two faces of one part in
+            // one class) is joined to a member on another part instead, so that it is
+            // constrained too — rigidly coplanar faces make that redundant, contradictory
+            // ones make the refinement see the contradiction.
+            let partner = if nodes[m].0 != nodes[root].0 {
+                Some(root)
             } else {
-                Candidate {
-                    a: pm,
-                    b: pr,
-                    pair: FeaturePair {
-                        kind,
-                        fa: fm,
-                        fb: fr,
-                    },
-                }
+                members.iter().copied().find(|&o| nodes[o].0 != nodes[m].0)
             };
-            out.push(c);
+            let Some(q) = partner else { continue };
+            let ((pm, kind, fm), (pq, _, fq)) = (nodes[m], nodes[q]);
+            if p.var[pm].is_none() && p.var[pq].is_none() {
+                continue;
+            }
+            let (a, fa, b, fb) = if pq < pm {
+                (pq, fq, pm, fm)
+            } else {
+                (pm, fm, pq, fq)
+            };
+            out.push(Candidate {
+                a,
+                b,
+                pair: FeaturePair { kind, fa, fb },
+            });
         }
     }
     out
@@ -128,4 +128,68 @@ pub fn exact_relations(p: &Problem, x: &[Pose]) -> Vec<Candidate> {
         }
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::catalog::parse_catalog;
+    use crate::scene::{Scene, ScenePart};
+    use nalgebra::Isometry3;
+
+    #[test]
+    fn spanning_constrains_every_member_of_a_class() {
+        let cat =
+            parse_catalog(include_str!("../../config/parts.toml"), "config/parts.toml").unwrap();
+        let part = |id: &str, t: &str, fixed: bool| ScenePart {
+            id: id.into(),
+            type_name: t.into(),
+            type_index: cat.type_index(t).unwrap(),
+            fixed,
+            world_from_part: Isometry3::identity(),
+            sigma_t: 2.0,
+            sigma_r_deg: 2.0,
+            truth: None,
+        };
+        let scene = Scene {
+            parts: vec![
+                part("plate", "baseplate", true),
+                part("a", "cube", false),
+                part("b", "stick3", false),
+            ],
+        };
+        let p = Problem::new(&cat, &scene);
+        let plane = |t: &str, n: &str| {
+            cat.types[cat.type_index(t).unwrap()]
+                .planes
+                .iter()
+                .position(|f| f.name == n)
+                .unwrap()
+        };
+        let rel = |a, fa, b, fb| Candidate {
+            a,
+            b,
+            pair: FeaturePair {
+                kind: RelationKind::Coplanar,
+                fa,
+                fb,
+            },
+        };
+        // A chain of three flush faces and the plate: 3 constraints, every part reached.
+        let chosen = vec![
+            rel(0, plane("baseplate", "top"), 1, plane("cube", "bottom")),
+            rel(1, plane("cube", "bottom"), 2, plane("stick3", "bottom")),
+            rel(0, plane("baseplate", "top"), 2, plane("stick3", "bottom")),
+        ];
+        let s = spanning(&p, &chosen);
+        assert_eq!(s.len(), 2);
+        assert!(s.iter().all(|c| c.a == 0));
+        // Two faces of the cube in one class with the stick's bottom: both get a constraint.
+        let chosen = vec![
+            rel(1, plane("cube", "top"), 2, plane("stick3", "bottom")),
+            rel(1, plane("cube", "bottom"), 2, plane("stick3", "bottom")),
+        ];
+        let s = spanning(&p, &chosen);
+        assert_eq!(s.len(), 2, "{s:?}");
+    }
 }

@@ -261,10 +261,7 @@ pub fn to_result(p: &Problem, method: Method, out: &Outcome, time_ms: f64) -> In
         })
         .collect();
     InferenceResult {
-        method: match method {
-            Method::Ag(Prior::Cliques) => "ag".into(),
-            m => m.name().into(),
-        },
+        method: method.name().into(),
         parts,
         relations,
         max_relation_residual: out.max_relation_residual,

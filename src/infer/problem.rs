@@ -40,7 +40,17 @@ impl<'a> Problem<'a> {
             scene,
             var,
             nvars,
-            obs: scene.parts.iter().map(|p| p.world_from_part).collect(),
+            // Files hold quaternions unit to 1e-6 (formats.md §0); the geometry needs them
+            // unit to rounding, or every rotated sample is stretched by up to 1e-6.
+            obs: scene
+                .parts
+                .iter()
+                .map(|p| {
+                    let mut x = p.world_from_part;
+                    x.rotation = nalgebra::UnitQuaternion::new_normalize(x.rotation.into_inner());
+                    x
+                })
+                .collect(),
             sigma_t: scene.parts.iter().map(|p| p.sigma_t).collect(),
             sigma_r: scene
                 .parts

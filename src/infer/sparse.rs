@@ -69,8 +69,8 @@ impl BlockSym {
         d
     }
 
-    /// Upper triangle as CSC, with `extra[k]` added to diagonal entry k (every diagonal
-    /// block must be present when `extra` is given). Built column by column in order, so
+    /// Upper triangle as CSC, with `extra[k]` added to diagonal entry k (only where the
+    /// diagonal block is present). Built column by column in order, so
     /// no triplet sort is needed.
     pub fn to_csc_upper(&self, extra: &[f64]) -> CscMatrix<f64> {
         let mut keys: Vec<(usize, usize)> = self.blocks.keys().copied().collect();
@@ -118,7 +118,12 @@ impl BlockSym {
         if self.n <= DENSE_BLOCKS {
             return self.solve_dense(b, &extra);
         }
-        let a = self.to_csc_upper(&extra);
+        // A block no row touches still needs its diagonal for the damping to land on.
+        let mut full = self.clone();
+        for k in 0..self.n {
+            full.blocks.entry((k, k)).or_insert_with(Matrix6::zeros);
+        }
+        let a = full.to_csc_upper(&extra);
         let mut f = QDLDLFactorisation::new(&a, None).ok()?;
         let mut x = b.as_slice().to_vec();
         f.solve(&mut x);
@@ -200,5 +205,23 @@ mod tests {
     fn dense_and_sparse_paths_solve_the_damped_system() {
         check(3);
         check(DENSE_BLOCKS + 9);
+    }
+
+    #[test]
+    fn a_block_no_row_touches_is_held_by_the_damping() {
+        for n in [3, DENSE_BLOCKS + 4] {
+            let mut a = BlockSym::new(n);
+            for k in 1..n {
+                a.add(k, k, &Matrix6::identity());
+            }
+            let b = DVector::from_element(6 * n, 1.0);
+            let x = a
+                .solve_damped(&b, 0.0, 1e-3)
+                .expect("regularised system solves");
+            assert!(
+                (x[0] - 1e3).abs() < 1e-6 && (x[6 * n - 1] - 1.0 / (1.0 + 1e-3)).abs() < 1e-9,
+                "{n}"
+            );
+        }
     }
 }
