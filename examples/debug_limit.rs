@@ -43,5 +43,3 @@ fn main() {
         println!("{:>10}: AG {:.3} mm limit {:.3} mm", part.id, ea, el);
     }
 }
-#[allow(dead_code)]
-fn unused() {}

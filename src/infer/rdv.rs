@@ -67,7 +67,7 @@ pub fn decide(p: &Problem, opts: &Options) -> (Vec<Pose>, Vec<Candidate>) {
         let mut local = p.only_free(k);
         local.obs[k] = x[k];
         let mut xs = x.clone();
-        m_step(&local, &mut xs, &mine, opts.sigma_rel * 0.01, 50);
+        m_step(&local, &mut xs, &mine, opts.sigma_rel, 50);
         x[k] = xs[k];
         chosen.extend(mine);
         placed.push(k);

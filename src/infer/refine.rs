@@ -165,7 +165,6 @@ pub fn refine(p: &Problem, x0: &[Pose], cons: &[Candidate], max_iter: usize) -> 
         .max_iter(100)
         .build()
         .expect("valid clarabel settings");
-    let mut last_step = f64::INFINITY;
     for _ in 0..max_iter {
         iterations += 1;
         let lin = compress(p, &x, cons);
@@ -194,12 +193,13 @@ pub fn refine(p: &Problem, x0: &[Pose], cons: &[Candidate], max_iter: usize) -> 
             Err(_) => dc.clone(),
         };
         x = p.retract_all(&x, &delta);
-        last_step = delta.amax();
+        let last_step = delta.amax();
         let worst = residuals(p, &x, cons).iter().cloned().fold(0.0, f64::max);
         if worst <= TARGET_MM && last_step < 1e-8 {
             break;
         }
     }
+
     // Polish with pure restoration steps: they make the constraints exact to rounding.
     for _ in 0..3 {
         let lin = compress(p, &x, cons);
@@ -218,12 +218,20 @@ pub fn refine(p: &Problem, x0: &[Pose], cons: &[Candidate], max_iter: usize) -> 
             break;
         }
     }
-    let res = residuals(p, &x, cons);
-    let max = res.iter().cloned().fold(0.0, f64::max);
-    let _ = last_step;
+    let mut res = residuals(p, &x, cons);
+    let mut max = res.iter().cloned().fold(0.0, f64::max);
+    let converged = max <= EXACT_MM;
+    if !converged {
+        // Constraints that cannot hold together send the iterates anywhere (a part turned
+        // over satisfies a contradictory pair of plane relations as badly as upright, and
+        // the observations no longer hold it); the best estimate is where refinement began.
+        x = x0.to_vec();
+        res = residuals(p, &x, cons);
+        max = res.iter().cloned().fold(0.0, f64::max);
+    }
     Refined {
         poses: x,
-        converged: max <= EXACT_MM,
+        converged,
         max_residual: max,
         iterations,
         residuals: res,
