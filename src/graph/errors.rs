@@ -56,23 +56,21 @@ fn centroid(samples: &[Point3<f64>]) -> Point3<f64> {
 
 impl WorldFeatures {
     pub fn new(t: &PartType, pose: &Pose) -> Self {
+        let world =
+            |dir: &Vector3<f64>, point: &Point3<f64>, samples: &[Point3<f64>]| WorldFeature {
+                dir: pose.rotation * dir,
+                point: pose * point,
+                centroid: pose * centroid(samples),
+            };
         let planes = t
             .planes
             .iter()
-            .map(|p| WorldFeature {
-                dir: pose.rotation * p.normal.into_inner(),
-                point: pose * p.point,
-                centroid: pose * centroid(&p.samples),
-            })
+            .map(|p| world(&p.normal, &p.point, &p.samples))
             .collect();
         let axes = t
             .axes
             .iter()
-            .map(|a| WorldFeature {
-                dir: pose.rotation * a.direction.into_inner(),
-                point: pose * a.point,
-                centroid: pose * centroid(&a.samples),
-            })
+            .map(|a| world(&a.direction, &a.point, &a.samples))
             .collect();
         WorldFeatures {
             pose: *pose,
