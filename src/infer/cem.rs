@@ -275,7 +275,7 @@ fn enter_part(
     let world: Vec<Option<WorldFeatures>> = (0..p.n())
         .map(|i| (active[i] && i != k).then(|| WorldFeatures::new(p.type_of(i), &x[i])))
         .collect();
-    let mine: Vec<usize> = (0..graph.candidates.len())
+    let mut mine: Vec<usize> = (0..graph.candidates.len())
         .filter(|&c| {
             let cand = &graph.candidates[c];
             !banned[c]
@@ -304,6 +304,7 @@ fn enter_part(
             cov: info.try_inverse().unwrap_or_else(Matrix6::zeros),
         };
         let mut best: Option<(usize, f64)> = None;
+        let mut still_open = Vec::with_capacity(mine.len());
         for &c in &mine {
             if taken.contains(&c)
                 || (prior != Prior::Independent && taken.iter().any(|&t| graph.contradicts(c, t)))
@@ -324,7 +325,13 @@ fn enter_part(
             if gain > 0.0 && best.is_none_or(|b| gain > b.1) {
                 best = Some((c, gain));
             }
+            // Each relation taken only sharpens the part, so a candidate far outside its
+            // deviation now will not come back within it: stop judging it.
+            if gain > -tau(opts, cand.kind()) {
+                still_open.push(c);
+            }
         }
+        mine = still_open;
         let Some((c, _)) = best else { break };
         taken.push(c);
         on[c] = true;
