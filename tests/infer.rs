@@ -183,7 +183,7 @@ fn results_of_ag_hold_exactly_on_the_second_kit() {
     for t in kit2_tasks(&cat).unwrap() {
         let f = mean_f(&cat, &t.scene, Method::Ag(Prior::ExactPair), 1.0, 0..3);
         eprintln!("{}: F = {f:.3}", t.name);
-        assert!(f > 0.5, "{}: F = {f}", t.name);
+        assert!(f >= 0.9, "{}: F = {f}", t.name);
     }
 }
 

@@ -204,7 +204,6 @@ impl PairErrors {
         pair: FeaturePair,
         k: f64,
     ) -> bool {
-        // Cheap rejection first: most feature pairs are far off in angle.
         let (va, vo) = self.variances(wa, na, wb, nb, pair.kind);
         self.angle <= k * va.sqrt() && self.offset <= k * vo.sqrt()
     }

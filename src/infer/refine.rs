@@ -31,8 +31,6 @@ pub struct Refined {
     /// Largest two-way residual over the constraints at `poses`, mm.
     pub max_residual: f64,
     pub iterations: usize,
-    /// Two-way residual of each constraint at `poses`.
-    pub residuals: Vec<f64>,
 }
 
 /// One compressed constraint row by pose block: (block a, its 6 entries, block b, its 6).
@@ -157,7 +155,6 @@ pub fn refine(p: &Problem, x0: &[Pose], cons: &[Candidate], max_iter: usize) -> 
             converged: max <= EXACT_MM,
             max_residual: max,
             iterations,
-            residuals: res,
         };
     }
     let settings = DefaultSettingsBuilder::default()
@@ -234,6 +231,5 @@ pub fn refine(p: &Problem, x0: &[Pose], cons: &[Candidate], max_iter: usize) -> 
         converged,
         max_residual: max,
         iterations,
-        residuals: res,
     }
 }
