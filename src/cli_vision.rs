@@ -14,7 +14,7 @@ pub fn camsim(
     fps: Option<f64>,
     camera: &str,
     stepped: bool,
-    repeat: bool,
+    (repeat, hold): (bool, bool),
     frames: Option<u64>,
 ) -> anyhow::Result<()> {
     let mut sc = load_scenario(path)?;
@@ -24,7 +24,8 @@ pub fn camsim(
         }
         sc.fps = f;
     }
-    let sim = CamSim::new(sc, repeat);
+    let mut sim = CamSim::new(sc, repeat);
+    sim.set_hold(hold);
     let report = publish(sim, camera, stepped, frames, &|| false)?;
     eprintln!(
         "teachcell camsim: {} frames published, {} late, median render+send {:.2} ms",

@@ -11,6 +11,7 @@ use teachcell::infer::{infer, Method, Options, Prior};
 use teachcell::scene::{parse_scene, write_result};
 
 mod cli_demo;
+mod cli_soak;
 mod report_cmd;
 
 /// The built-in catalogue, so the main job runs on defaults with no file at hand.
@@ -77,6 +78,19 @@ enum Command {
         #[arg(long)]
         scenario: Option<PathBuf>,
     },
+    /// The demo's station run for many demonstrations back to back against one daemon,
+    /// checking that its resident memory and open descriptors do not grow.
+    Soak {
+        /// How many demonstrations.
+        #[arg(long, default_value_t = 1000)]
+        demos: usize,
+        /// The camsim scenario each demonstration replays (default: the demo's 7-part task).
+        #[arg(long)]
+        scenario: Option<PathBuf>,
+        /// Print a line every this many demonstrations.
+        #[arg(long, default_value_t = 50)]
+        every: usize,
+    },
     /// The teach station daemon: camera in, assembly graph, program out (docs/operations.md).
     Run {
         #[arg(long, default_value = "config/cell.toml")]
@@ -138,6 +152,10 @@ enum Command {
         /// Start the demonstration over at its end (for soaks); stop with --frames or a signal.
         #[arg(long)]
         repeat: bool,
+        /// After the demonstration, go on showing the finished table until --frames or a
+        /// signal (a camera that stays on).
+        #[arg(long)]
+        hold: bool,
         #[arg(long)]
         frames: Option<u64>,
     },
@@ -296,6 +314,11 @@ fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Run { config } => run_daemon(&config),
         Command::Demo { scenario } => cli_demo::demo(scenario.as_deref()),
+        Command::Soak {
+            demos,
+            scenario,
+            every,
+        } => cli_soak::soak(demos, scenario.as_deref(), every),
         Command::Ctl {
             command,
             socket,
@@ -388,8 +411,9 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             camera,
             stepped,
             repeat,
+            hold,
             frames,
-        } => cli_vision::camsim(&scenario, fps, &camera, stepped, repeat, frames),
+        } => cli_vision::camsim(&scenario, fps, &camera, stepped, (repeat, hold), frames),
         Command::Vision {
             what:
                 Some(VisionCommand::Train {

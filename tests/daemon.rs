@@ -697,3 +697,76 @@ fn the_live_view_follows_the_demonstration_and_keeps_its_picture() {
     }
     assert!(get("/").contains("200 OK"));
 }
+
+#[test]
+fn a_crash_between_seeing_a_part_and_journalling_it_loses_nothing() {
+    // The daemon dies at the worst moment: the vision has settled on the second cube (and
+    // moved its reference past it) but the part is not yet journalled. Restarted, it must
+    // measure the table against the reference kept with the first cube and see the second
+    // again — a fresh reference would swallow it. The camera stays on throughout.
+    let dir = tmp("crashref");
+    let camera = format!("c{}", std::process::id());
+    std::fs::write(dir.join("cell.toml"), config_text(&camera_config(&camera))).unwrap();
+    let mut d = Daemon::start(&dir, &[]);
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let mut cam = Command::new(BIN)
+        .args([
+            "camsim",
+            "--stepped",
+            "--hold",
+            "--camera",
+            &camera,
+            "--scenario",
+        ])
+        .arg(root.join("tests/data/scenarios/t2_cube_tower.toml"))
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(std::fs::File::create(dir.join("camsim.log")).unwrap())
+        .spawn()
+        .unwrap();
+    d.wait_for(|| ids(&d.status()).len() == 1, "the first cube");
+    assert_eq!(d.ctl(json!({"cmd": "crash_on_part"}))["ok"], true);
+    let died = d.wait_exit();
+    assert!(!died.success(), "the hook aborts the daemon: {died}");
+    let refs = || {
+        std::fs::read_dir(dir.join("state/vision"))
+            .map(|r| r.count())
+            .unwrap_or(0)
+    };
+    assert!(refs() >= 1, "a reference image is kept beside the journal");
+
+    let d = Daemon::start(&dir, &[]);
+    assert_eq!(ids(&d.status()).len(), 1, "the journal had one part");
+    d.wait_for(
+        || ids(&d.status()).len() == 2,
+        "the second cube, seen again after the restart",
+    );
+    let st = d.status();
+    let types: Vec<&str> = st["parts"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| p["type"].as_str().unwrap())
+        .collect();
+    assert_eq!(types, ["cube", "cube"], "{st}");
+    let z: Vec<f64> = st["parts"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| p["observed"]["t"][2].as_f64().unwrap())
+        .collect();
+    assert!(
+        z[1] > z[0] + 20.0,
+        "the second cube stands on the first: {z:?}"
+    );
+    // Nothing more turns up: the table holds still and no part is doubled.
+    std::thread::sleep(Duration::from_millis(1500));
+    assert_eq!(ids(&d.status()).len(), 2);
+    assert_eq!(
+        refs(),
+        1,
+        "older reference images are deleted once superseded"
+    );
+    let _ = cam.kill();
+    let _ = cam.wait();
+}

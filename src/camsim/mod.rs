@@ -42,6 +42,7 @@ pub struct CamSim {
     frame: u64,
     start_ns: u64,
     repeat: bool,
+    hold: bool,
     cached_placed: Option<usize>,
     static_layer: Layer,
     dyn_layer: Layer,
@@ -76,12 +77,19 @@ impl CamSim {
             frame: 0,
             start_ns: STEPPED_EPOCH_NS,
             repeat,
+            hold: false,
             cached_placed: None,
             static_layer: Layer::new(n),
             dyn_layer: Layer::new(n),
             gauss,
             scenario,
         }
+    }
+
+    /// After the demonstration, go on showing the finished table (as a real camera would)
+    /// instead of ending.
+    pub fn set_hold(&mut self, hold: bool) {
+        self.hold = hold;
     }
 
     pub fn scenario(&self) -> &Scenario {
@@ -104,9 +112,9 @@ impl CamSim {
         (self.duration_ms() * self.scenario.fps / 1000.0).ceil() as u64 + 1
     }
 
-    /// False once a non-repeating demonstration is over.
+    /// False once a non-repeating, non-holding demonstration is over.
     pub fn has_next(&self) -> bool {
-        self.repeat || self.frame < self.frames_per_pass()
+        self.repeat || self.hold || self.frame < self.frames_per_pass()
     }
 
     pub fn frame_index(&self) -> u64 {

@@ -3,26 +3,39 @@
 //! part the front end sees added to the main loop. The main loop restarts the front end
 //! when the table changes by other means (a new demonstration, an undo, a resume), giving
 //! it the parts already there so that heights under a new part are right.
+//!
+//! The front end's reference image is kept in `vision/ref-<tag>.bin` of the state
+//! directory each time it takes one that the journal will name (a part seen, or the table
+//! at the start), so that after a crash the next change is still measured against the
+//! table as journalled: a part placed just before the crash is then seen, not swallowed
+//! into a fresh reference. The event goes out first and the file is written after it; a
+//! journalled tag whose file is missing only means starting without a reference, as
+//! before.
 
+use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc as std_mpsc;
 use std::sync::Arc;
-use std::time::Duration;
+use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
 use tokio::sync::mpsc;
 
-use super::journal::ObservedPart;
+use super::journal::{write_atomically, ObservedPart};
 use crate::catalog::Catalog;
 use crate::frames::{CameraModel, FrameCounters, FrameSubscriber};
 use crate::geometry::Pose;
 use crate::plan::PoseRecord;
 use crate::scene::ScenePart;
 use crate::vision::classify::Classifier;
+use crate::vision::reference::Reference;
 use crate::vision::report::surface_heights;
 use crate::vision::{FrontEnd, VisionConfig};
 
 pub enum CameraEvent {
+    /// A part seen added; `ObservedPart::reference` names the reference image taken then.
     Part(ObservedPart),
+    /// The front end took its first reference since it started, with no part added.
+    Reference(String),
     /// Something was added that the classifier does not know; it does not enter the scene.
     Unknown {
         area_px: usize,
@@ -31,9 +44,11 @@ pub enum CameraEvent {
     Failed(String),
 }
 
-/// Start the front end afresh with these parts on the table (besides the fixed ones).
+/// Start the front end afresh with these parts on the table (besides the fixed ones),
+/// measuring the next change against the kept reference image `reference` if given.
 pub struct Restart {
     pub placed: Vec<(usize, Pose)>,
+    pub reference: Option<String>,
 }
 
 pub struct CameraSetup {
@@ -43,9 +58,56 @@ pub struct CameraSetup {
     pub classifier: Classifier,
     pub fixed: Vec<ScenePart>,
     pub table_z: f64,
+    /// Where reference images are kept (`<state_dir>/vision`).
+    pub reference_dir: PathBuf,
+}
+
+/// The file of the reference image tagged `tag`.
+pub fn reference_path(dir: &Path, tag: &str) -> PathBuf {
+    dir.join(format!("ref-{tag}.bin"))
+}
+
+/// Deletes the kept reference images older than `keep` (all of them when None): once the
+/// journal names a newer one, an older one can never be needed again.
+pub fn prune_references(dir: &Path, keep: Option<&str>) {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return;
+    };
+    for e in entries.flatten() {
+        let name = e.file_name().to_string_lossy().to_string();
+        let Some(tag) = name
+            .strip_prefix("ref-")
+            .and_then(|n| n.strip_suffix(".bin"))
+        else {
+            continue;
+        };
+        if keep.is_none_or(|k| tag < k) {
+            let _ = std::fs::remove_file(e.path());
+        }
+    }
 }
 
 impl CameraSetup {
+    /// A front end for this restart, and what went wrong restoring its reference.
+    fn start(&self, r: &Restart) -> (FrontEnd, Option<String>) {
+        let mut fe = self.front_end(&r.placed);
+        let Some(tag) = &r.reference else {
+            return (fe, None);
+        };
+        let path = reference_path(&self.reference_dir, tag);
+        let restored = std::fs::read(&path)
+            .map_err(|e| e.to_string())
+            .and_then(|b| Reference::from_bytes(&b).map_err(|e| e.to_string()))
+            .and_then(|r| fe.set_reference(r).map_err(|e| e.to_string()));
+        let problem = restored.err().map(|e| {
+            format!(
+                "{}: {e}; the first settled image becomes the reference",
+                path.display()
+            )
+        });
+        (fe, problem)
+    }
+
     fn front_end(&self, placed: &[(usize, Pose)]) -> FrontEnd {
         let mut parts: Vec<(usize, Pose)> = self
             .fixed
@@ -67,7 +129,7 @@ impl CameraSetup {
 
 pub fn spawn(
     setup: CameraSetup,
-    placed: Vec<(usize, Pose)>,
+    initial: Restart,
     tx: mpsc::Sender<CameraEvent>,
     restarts: std_mpsc::Receiver<Restart>,
     stop: Arc<AtomicBool>,
@@ -82,12 +144,21 @@ pub fn spawn(
                     return;
                 }
             };
-            let mut fe = setup.front_end(&placed);
+            let mut tags = Tags::default();
+            let (mut fe, problem) = setup.start(&initial);
+            if let Some(p) = problem {
+                let _ = tx.blocking_send(CameraEvent::Failed(p));
+            }
             let mut last_report = FrameCounters::default();
             while !stop.load(Ordering::Relaxed) {
                 while let Ok(r) = restarts.try_recv() {
-                    fe = setup.front_end(&r.placed);
+                    let (f, problem) = setup.start(&r);
+                    fe = f;
+                    if let Some(p) = problem {
+                        let _ = tx.blocking_send(CameraEvent::Failed(p));
+                    }
                 }
+                let had_reference = fe.reference_taken();
                 let mut found = Vec::new();
                 let drained = sub.wait_and_drain(Duration::from_millis(5), |view| {
                     if let Some(obs) = fe.feed(view) {
@@ -99,21 +170,46 @@ pub fn spawn(
                     let _ = tx.blocking_send(CameraEvent::Failed(e.to_string()));
                     std::thread::sleep(Duration::from_millis(100));
                 }
+                let mut keep = None;
+                if !had_reference && fe.reference_taken() && found.is_empty() {
+                    let tag = tags.next();
+                    if tx
+                        .blocking_send(CameraEvent::Reference(tag.clone()))
+                        .is_err()
+                    {
+                        return;
+                    }
+                    keep = Some(tag);
+                }
                 for obs in found {
                     let ev = match (obs.type_index, obs.world_from_part) {
-                        (Some(t), Some(pose)) => CameraEvent::Part(ObservedPart {
-                            id: String::new(),
-                            type_name: setup.catalog.types[t].name.clone(),
-                            observed: PoseRecord::from_pose(&pose),
-                            sigma_t: obs.sigma_t,
-                            sigma_r: obs.sigma_r_deg,
-                        }),
+                        (Some(t), Some(pose)) => {
+                            let tag = tags.next();
+                            keep = Some(tag.clone());
+                            CameraEvent::Part(ObservedPart {
+                                id: String::new(),
+                                type_name: setup.catalog.types[t].name.clone(),
+                                observed: PoseRecord::from_pose(&pose),
+                                sigma_t: obs.sigma_t,
+                                sigma_r: obs.sigma_r_deg,
+                                reference: Some(tag),
+                            })
+                        }
                         _ => CameraEvent::Unknown {
                             area_px: obs.area_px,
                         },
                     };
                     if tx.blocking_send(ev).is_err() {
                         return;
+                    }
+                }
+                if let (Some(tag), Some(r)) = (keep, fe.reference()) {
+                    let path = reference_path(&setup.reference_dir, &tag);
+                    if let Err(e) = write_atomically(&path, &r.to_bytes()) {
+                        let _ = tx.blocking_send(CameraEvent::Failed(format!(
+                            "{}: {e} (a restart will not see a part added just before it)",
+                            path.display()
+                        )));
                     }
                 }
                 let c = sub.counters();
@@ -126,4 +222,21 @@ pub fn spawn(
             }
         })
         .expect("the camera thread starts")
+}
+
+/// Tags for reference images: nanoseconds of the wall clock, made strictly increasing
+/// and zero-padded, so that their names sort in the order they were taken.
+#[derive(Default)]
+struct Tags {
+    last: u128,
+}
+
+impl Tags {
+    fn next(&mut self) -> String {
+        let now = SystemTime::now()
+            .duration_since(UNIX_EPOCH)
+            .map_or(0, |d| d.as_nanos());
+        self.last = now.max(self.last + 1);
+        format!("{:024}", self.last)
+    }
 }

@@ -33,6 +33,9 @@ pub enum Request {
     Stall {
         seconds: f64,
     },
+    /// Test hook, honoured only when `TEACHCELL_TEST_HOOKS=1`: the daemon aborts when the
+    /// camera next reports a part, before journalling it — a crash at the worst moment.
+    CrashOnPart,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -38,6 +38,11 @@ pub struct ObservedPart {
     pub observed: crate::plan::PoseRecord,
     pub sigma_t: f64,
     pub sigma_r: f64,
+    /// The vision's reference image taken when this part was seen (file
+    /// `vision/ref-<tag>.bin` in the state directory), so a restart measures the next
+    /// change against the table as it was with this part on it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reference: Option<String>,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -53,6 +58,11 @@ pub enum Entry {
     /// The operator took back the part last added.
     Undo {
         part: String,
+    },
+    /// The vision took the table as it is now as its reference, with no part added (at
+    /// the start of a demonstration or after an undo); `tag` names the image's file.
+    Reference {
+        tag: String,
     },
     /// What the graph held after the last change (an audit trail; replay recomputes it).
     Decision {
@@ -241,6 +251,7 @@ mod tests {
                 },
                 sigma_t: 2.0,
                 sigma_r: 2.0,
+                reference: None,
             },
         }
     }

@@ -12,7 +12,7 @@ use tokio::sync::mpsc;
 use tokio::time::Instant;
 use tracing::{error, info, info_span, warn};
 
-use super::camera::{self, CameraEvent, CameraSetup, Restart};
+use super::camera::{self, prune_references, CameraEvent, CameraSetup, Restart};
 use super::config::{parse_daemon_config, DaemonConfig, Env, FinishTrigger};
 use super::control::{self, Command, Request, Response};
 use super::journal::{write_atomically, Entry};
@@ -204,11 +204,12 @@ pub async fn run(config_path: &Path) -> Result<(), DaemonError> {
                 classifier: classifier.clone(),
                 fixed: loaded.fixed.clone(),
                 table_z: loaded.table_z,
+                reference_dir: loaded.cfg.state_dir.join("vision"),
             };
             info!(camera = %setup.camera, "camera thread: waiting for frames");
             Some(camera::spawn(
                 setup,
-                placed(&station),
+                restart(&station),
                 cam_tx,
                 restart_rx,
                 cam_stop.clone(),
@@ -259,6 +260,7 @@ pub async fn run(config_path: &Path) -> Result<(), DaemonError> {
     let mut live_revision = u64::MAX;
 
     let hooks = std::env::var("TEACHCELL_TEST_HOOKS").is_ok_and(|v| v == "1");
+    let mut crash_on_part = false;
     let ping_every = notifier
         .ping_interval()
         .unwrap_or(Duration::from_secs(3600));
@@ -312,7 +314,7 @@ pub async fn run(config_path: &Path) -> Result<(), DaemonError> {
             }
             _ = usr2.recv() => {
                 let r = reset(&mut station, &loaded, &mut last_change);
-                let _ = restart_tx.send(Restart { placed: placed(&station) });
+                let _ = restart_tx.send(restart(&station));
                 log_response("SIGUSR2 reset", &r);
             }
             _ = hup.recv() => {
@@ -328,9 +330,20 @@ pub async fn run(config_path: &Path) -> Result<(), DaemonError> {
             Some(done) = exec_rx.recv() => executed(&mut station, &mut ctx, done, &retry),
             Some(ev) = cam_rx.recv() => match ev {
                 CameraEvent::Part(part) => {
+                    if crash_on_part {
+                        error!("test hook: the daemon dies before journalling the part it saw");
+                        std::process::abort();
+                    }
                     let r = add_part(&mut station, part, &mut last_change);
+                    if r.error.is_none() {
+                        prune_references(&station.state_dir().join("vision"), station.reference.as_deref());
+                    }
                     log_response("camera", &r);
                 }
+                CameraEvent::Reference(tag) => match station.set_reference(tag) {
+                    Ok(()) => prune_references(&station.state_dir().join("vision"), station.reference.as_deref()),
+                    Err(e) => error!("journal: {e}"),
+                },
                 CameraEvent::Unknown { area_px } => {
                     station.counters.parts_rejected += 1;
                     warn!(area_px, "the camera saw a part the classifier does not know: not added");
@@ -360,13 +373,13 @@ pub async fn run(config_path: &Path) -> Result<(), DaemonError> {
                     Request::Finish => finish(&mut station, &mut ctx),
                     Request::Reset => {
                         let r = reset(&mut station, &loaded, &mut last_change);
-                        let _ = restart_tx.send(Restart { placed: placed(&station) });
+                        let _ = restart_tx.send(restart(&station));
                         r
                     }
                     Request::Undo => match station.undo() {
                         Ok(id) => {
                             last_change = Instant::now();
-                            let _ = restart_tx.send(Restart { placed: placed(&station) });
+                            let _ = restart_tx.send(restart(&station));
                             Response::ok(format!("took back {id}"))
                         }
                         Err(e) => Response::err(e.to_string()),
@@ -382,7 +395,12 @@ pub async fn run(config_path: &Path) -> Result<(), DaemonError> {
                         std::thread::sleep(Duration::from_secs_f64(seconds.clamp(0.0, 600.0)));
                         Response::ok("stalled")
                     }
-                    Request::Stall { .. } => Response::err("test hooks are off"),
+                    Request::CrashOnPart if hooks => {
+                        warn!("test hook: the daemon will abort at the camera's next part");
+                        crash_on_part = true;
+                        Response::ok("armed")
+                    }
+                    Request::Stall { .. } | Request::CrashOnPart => Response::err("test hooks are off"),
                 };
                 let _ = reply.send(resp);
             }
@@ -474,12 +492,19 @@ fn add_part(
     }
 }
 
-/// The parts on the table besides the fixed ones, for the camera's front end.
-fn placed(st: &Station) -> Vec<(usize, crate::geometry::Pose)> {
-    st.parts()
-        .iter()
-        .map(|p| (p.type_index, p.world_from_part))
-        .collect()
+/// What the camera's front end starts from: the parts on the table besides the fixed
+/// ones, and the kept reference image that shows them. Kept images the station no longer
+/// names are deleted.
+fn restart(st: &Station) -> Restart {
+    prune_references(&st.state_dir().join("vision"), st.reference.as_deref());
+    Restart {
+        placed: st
+            .parts()
+            .iter()
+            .map(|p| (p.type_index, p.world_from_part))
+            .collect(),
+        reference: st.reference.clone(),
+    }
 }
 
 fn log_response(what: &str, r: &Response) {

@@ -68,6 +68,9 @@ pub struct Station {
     pub last_execution: Option<(bool, String)>,
     /// Counts the changes since the start, so that views redraw only when something did.
     pub revision: u64,
+    /// Tag of the vision's reference image that shows the table as journalled now (see
+    /// `ObservedPart::reference`); None when there is none to trust.
+    pub reference: Option<String>,
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -127,6 +130,7 @@ impl Station {
             pending_program: None,
             last_execution: None,
             revision: 0,
+            reference: None,
         };
         st.replay(entries, &path)?;
         if st.demo.is_empty() {
@@ -146,7 +150,9 @@ impl Station {
                     parts.clear();
                     self.phase = Phase::Recording;
                     self.pending_program = None;
+                    self.reference = None;
                 }
+                Entry::Reference { tag } => self.reference = Some(tag),
                 Entry::Part { part } => {
                     let sp = self.scene_part(&part).map_err(|e| StationError::Replay {
                         path: path.to_path_buf(),
@@ -156,8 +162,12 @@ impl Station {
                     if !parts.iter().any(|p| p.id == sp.id) {
                         parts.push(sp);
                     }
+                    self.reference = part.reference;
                 }
-                Entry::Undo { part } => parts.retain(|p| p.id != part),
+                Entry::Undo { part } => {
+                    parts.retain(|p| p.id != part);
+                    self.reference = None;
+                }
                 Entry::Decision { .. } => {}
                 Entry::Finish => self.phase = Phase::Finished,
                 e @ (Entry::Program { .. } | Entry::Sending { .. } | Entry::Executed { .. }) => {
@@ -275,7 +285,9 @@ impl Station {
                 return Err(e);
             }
         };
+        let reference = part.reference.clone();
         self.journal.append(&Entry::Part { part })?;
+        self.reference = reference;
         let t = Instant::now();
         self.graph.add(sp);
         self.revision += 1;
@@ -289,6 +301,15 @@ impl Station {
         let relations = self.relations().iter().map(describe).collect();
         let parts = self.parts().len();
         self.journal.append(&Entry::Decision { parts, relations })?;
+        Ok(())
+    }
+
+    /// Journals the vision's new reference image of the table with no part added, so a
+    /// restart goes on measuring changes against it.
+    pub fn set_reference(&mut self, tag: String) -> Result<(), StationError> {
+        self.journal
+            .append(&Entry::Reference { tag: tag.clone() })?;
+        self.reference = Some(tag);
         Ok(())
     }
 
@@ -307,6 +328,7 @@ impl Station {
             .map(|p| p.id.clone())
             .ok_or(StationError::NothingToUndo)?;
         self.journal.append(&Entry::Undo { part: last.clone() })?;
+        self.reference = None;
         let mut scene = self.graph.scene().clone();
         scene.parts.retain(|p| p.id != last);
         self.rebuild(scene);
@@ -330,6 +352,7 @@ impl Station {
         self.phase = Phase::Recording;
         self.pending_program = None;
         self.last_execution = None;
+        self.reference = None;
         self.counters.demonstrations += 1;
         self.rebuild(Scene {
             parts: self.fixed.clone(),
@@ -485,6 +508,7 @@ mod tests {
             },
             sigma_t: 2.0,
             sigma_r: 2.0,
+            reference: None,
         }
     }
 

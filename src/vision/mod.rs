@@ -10,6 +10,7 @@
 pub mod classify;
 pub mod image;
 pub mod pose;
+pub mod reference;
 pub mod report;
 pub mod train;
 
@@ -83,7 +84,7 @@ pub struct Observation {
 }
 
 /// A settled image: the mean of the still frames.
-#[derive(Clone)]
+#[derive(Clone, Debug, PartialEq)]
 struct Settled {
     rgb: Vec<f32>,
     /// Mean depth, mm; 0 = no reading.
