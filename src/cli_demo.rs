@@ -284,6 +284,11 @@ impl Station {
         }
         let report: Value = serde_json::from_str(exec["detail"].as_str().unwrap_or("{}"))
             .context("the sim's report")?;
+        let catalog_path = root().join("config/parts.toml");
+        let catalog = teachcell::catalog::parse_catalog(
+            &std::fs::read_to_string(&catalog_path)?,
+            &catalog_path.display().to_string(),
+        )?;
         // Each placed part against the refined pose of the part of its type nearest to it.
         let mut free: Vec<_> = result.parts.iter().filter(|p| !p.fixed).collect();
         let mut all_ok = true;
@@ -297,12 +302,12 @@ impl Station {
                 .enumerate()
                 .filter(|(_, p)| p.type_name == ty)
                 .map(|(i, p)| {
-                    let d = p.world_from_part.inverse() * pose;
-                    (
-                        i,
-                        d.translation.vector.norm(),
-                        d.rotation.angle().to_degrees(),
-                    )
+                    // A part placed turned by one of its symmetries is placed.
+                    let (dt, dr) = catalog
+                        .type_index(ty)
+                        .map(|t| catalog.types[t].symmetric_error(&p.world_from_part, &pose))
+                        .unwrap_or((f64::INFINITY, f64::INFINITY));
+                    (i, dt, dr)
                 })
                 .min_by(|a, b| a.1.total_cmp(&b.1));
             match best {

@@ -44,7 +44,7 @@ fn t5_washer_trap() {
     run("t5_washer_trap");
 }
 #[test]
-#[ignore = "fails today: the plan is refused (finger of the gripper 8 mm into cube2 at stick31's place) on the poses AG infers from the camera's observations"]
+
 fn t6_side_bolt() {
     run("t6_side_bolt");
 }

@@ -52,6 +52,14 @@ fn depth_recognises_and_places_a_bridge_and_a_washer_stack() {
 }
 
 #[test]
+fn depth_points_a_screw_the_right_way_though_its_shaft_is_hidden_in_the_bores() {
+    // t6: the screw lies across a disk and a standing stick into a cube's side hole; only
+    // its head and a stub of shaft show, so the silhouette comparison that decides which
+    // way it points must leave out what the parts already there hide (it was 180° off).
+    check("tests/data/scenarios/t6_side_bolt.toml", true, 1.5, 1.5);
+}
+
+#[test]
 fn a_part_unlike_every_known_type_is_unknown_and_stays_out_of_the_scene() {
     let text = std::fs::read_to_string("config/parts.toml").unwrap()
         + r#"

@@ -3,6 +3,7 @@
 //! uses; `parse` turns catalogue TOML into them and validates every rule of the spec.
 
 mod parse;
+mod symmetry;
 
 pub use parse::{parse_catalog, CatalogError};
 

@@ -340,16 +340,23 @@ impl<'a> Cx<'a> {
         let max_open = cell.gripper.max_opening_mm;
         let part = &self.req.result.parts[i];
         let ty = self.types[i];
-        let world_from_part = part.world_from_part;
         let d = ins.direction.into_inner();
         let mut worst: Option<StageFail> = None;
         let sf = |rank: u8, step: &'static str, why: Why| StageFail { rank, step, why };
 
-        for feeder in cell
-            .feeders
-            .iter()
-            .filter(|f| f.part_type == part.type_name)
-        {
+        // The part may also land at any pose its symmetries make the same: a slat held by
+        // its top face at the feeder can go against a cube with that face outward, though
+        // the result names the face on the cube's side. The grasp's own symmetric turns
+        // (in `grasps`) move both ends together and cannot reach that.
+        let targets = ty.symmetry_turns().into_iter().map(|turn| {
+            part.world_from_part * Pose::from_parts(nalgebra::Translation3::identity(), turn)
+        });
+        for (world_from_part, feeder) in targets.flat_map(|t| {
+            cell.feeders
+                .iter()
+                .filter(|f| f.part_type == part.type_name)
+                .map(move |f| (t, f))
+        }) {
             for g in self.grasps(ty) {
                 let held = HeldPart::new(&part.id, ty, &g.part_from_tcp);
                 let pick = feeder.world_from_part * g.part_from_tcp;

@@ -366,6 +366,17 @@ impl FrontEnd {
             }
         }
 
+        // Where the change is, and which pixels of a predicted silhouette the parts already
+        // there would hide (their surface above the new part's top).
+        let seen = {
+            let (su, sv) = pixels.iter().fold((0.0, 0.0), |(su, sv), &i| {
+                (su + (i as usize % w) as f64, sv + (i as usize / w) as f64)
+            });
+            [su / pixels.len() as f64, sv / pixels.len() as f64]
+        };
+        let heights = &self.heights;
+        let hidden_above = |h_top: f64| move |i: usize| heights[i] as f64 > h_top + 1.0;
+
         let depth_top = match (&now.depth, self.config.use_depth) {
             (Some(d), true) => self.top_face(d, &pixels),
             _ => None,
@@ -378,14 +389,21 @@ impl FrontEnd {
                 let est = estimate_depth(&self.camera, &self.rests[t], &outline, *h_top);
                 let est = est.map(|(p, rest)| {
                     let h_seat = *h_top - rest.height();
-                    orient_by_centroid(&self.camera, rest, p, &hull_img, h_seat)
+                    orient_by_centroid(&self.camera, rest, p, seen, h_seat, &hidden_above(*h_top))
                 });
                 (est, *h_top)
             }
             (Some(t), None) => {
                 match estimate_rgb(&self.camera, &self.rests[t], &hull_img, &supports) {
                     Some((p, rest, h, h_seat)) => {
-                        let p = orient_by_centroid(&self.camera, rest, p, &hull_img, h_seat);
+                        let p = orient_by_centroid(
+                            &self.camera,
+                            rest,
+                            p,
+                            seen,
+                            h_seat,
+                            &hidden_above(h),
+                        );
                         (Some(p), h)
                     }
                     None => (None, h_support),

@@ -322,18 +322,19 @@ fn polygon_centroid(poly: &[[f64; 2]]) -> Option<[f64; 2]> {
 
 /// A rectangle does not say which way along it a part points. Of the estimate and the
 /// estimate turned half a turn about the vertical through its top face's centre, keeps the
-/// one whose predicted silhouette has its centroid nearer the observed outline's (the same
-/// for a part symmetric under that turn).
+/// one whose predicted silhouette has its centroid nearer the observed one, `seen` (the
+/// centroid of the changed pixels; the same for a part symmetric under that turn). Only
+/// the predicted pixels the camera can see count: where `hidden` says a surface already
+/// there stands above the part (a screw's shaft inside the bores it passes through), the
+/// change could not show it either.
 pub fn orient_by_centroid(
     cam: &CameraModel,
     rest: &RestPose,
     pose: Pose,
-    hull: &[[f64; 2]],
+    seen: [f64; 2],
     h_support: f64,
+    hidden: &dyn Fn(usize) -> bool,
 ) -> Pose {
-    let Some(obs) = polygon_centroid(hull) else {
-        return pose;
-    };
     let fc = center(&rest.top_face);
     // The top face's centre in world: the rest frame is the part frame turned by
     // `rest.rotation`, then yawed, so part-frame offsets come back through its inverse.
@@ -344,8 +345,9 @@ pub fn orient_by_centroid(
     let turned = Pose::from_parts(Translation3::from(turned_t), half * pose.rotation);
     let miss = |p: &Pose| {
         let pred = convex_hull(predicted_silhouette(cam, rest, p, h_support));
-        polygon_centroid(&pred)
-            .map(|c| (c[0] - obs[0]).hypot(c[1] - obs[1]))
+        visible_centroid(&pred, cam.width as usize, cam.height as usize, hidden)
+            .or_else(|| polygon_centroid(&pred))
+            .map(|c| (c[0] - seen[0]).hypot(c[1] - seen[1]))
             .unwrap_or(f64::INFINITY)
     };
     if miss(&turned) < miss(&pose) - 0.3 {
@@ -353,4 +355,52 @@ pub fn orient_by_centroid(
     } else {
         pose
     }
+}
+
+/// The centroid of the pixel centres inside the convex polygon `poly` that `hidden` does
+/// not hide; None when none is left.
+fn visible_centroid(
+    poly: &[[f64; 2]],
+    width: usize,
+    height: usize,
+    hidden: &dyn Fn(usize) -> bool,
+) -> Option<[f64; 2]> {
+    if poly.len() < 3 {
+        return None;
+    }
+    let (mut u0, mut u1, mut v0, mut v1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
+    for p in poly {
+        u0 = u0.min(p[0]);
+        u1 = u1.max(p[0]);
+        v0 = v0.min(p[1]);
+        v1 = v1.max(p[1]);
+    }
+    let clamp = |x: f64, n: usize| x.clamp(0.0, n.saturating_sub(1) as f64) as usize;
+    let (u0, u1) = (clamp(u0.ceil(), width), clamp(u1.floor(), width));
+    let (v0, v1) = (clamp(v0.ceil(), height), clamp(v1.floor(), height));
+    let inside = |u: f64, v: f64| {
+        let mut sign = 0.0f64;
+        for (k, a) in poly.iter().enumerate() {
+            let b = poly[(k + 1) % poly.len()];
+            let c = (b[0] - a[0]) * (v - a[1]) - (b[1] - a[1]) * (u - a[0]);
+            if c.abs() > 1e-12 {
+                if sign != 0.0 && c.signum() != sign {
+                    return false;
+                }
+                sign = c.signum();
+            }
+        }
+        true
+    };
+    let (mut su, mut sv, mut n) = (0.0, 0.0, 0usize);
+    for v in v0..=v1 {
+        for u in u0..=u1 {
+            if inside(u as f64, v as f64) && !hidden(v * width + u) {
+                su += u as f64;
+                sv += v as f64;
+                n += 1;
+            }
+        }
+    }
+    (n > 0).then(|| [su / n as f64, sv / n as f64])
 }

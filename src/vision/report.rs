@@ -5,11 +5,11 @@
 use super::classify::Classifier;
 use super::{FrontEnd, Observation, VisionConfig};
 use crate::camsim::{cast_static, CamSim, Primitive, Rays, Scenario, Shading};
-use crate::catalog::{PartType, Symmetry};
+use crate::catalog::PartType;
 use crate::frames::{validate, CameraModel};
 use crate::geometry::Pose;
 use crate::scene::{ScenePart, DEFAULT_SIGMA_R_DEG, DEFAULT_SIGMA_T_MM};
-use nalgebra::{UnitQuaternion, Vector3};
+use nalgebra::Vector3;
 use std::time::Instant;
 
 /// World z of the surface each pixel sees with only the table and the fixed parts: what the
@@ -82,45 +82,7 @@ pub fn fixed_parts(scenario: &Scenario) -> Vec<ScenePart> {
 
 /// The smallest translation (mm) and rotation (deg) error over the part's symmetries.
 pub fn symmetric_error(ty: &PartType, truth: &Pose, est: &Pose) -> (f64, f64) {
-    let dt = (truth.translation.vector - est.translation.vector).norm();
-    let group = discrete_group(&ty.symmetries);
-    let continuous: Vec<Vector3<f64>> = ty
-        .symmetries
-        .iter()
-        .filter(|s| s.order == 0)
-        .map(|s| s.axis.into_inner())
-        .collect();
-    let mut best = f64::INFINITY;
-    for g in &group {
-        let d = truth.rotation.inverse() * est.rotation * g;
-        let angle = match continuous.first() {
-            // Free spin about the axis: only where the axis points counts.
-            Some(a) => (d * a).angle(a),
-            None => d.angle(),
-        };
-        best = best.min(angle);
-    }
-    (dt, best.to_degrees())
-}
-
-fn discrete_group(syms: &[Symmetry]) -> Vec<UnitQuaternion<f64>> {
-    let gens: Vec<UnitQuaternion<f64>> = syms
-        .iter()
-        .filter(|s| s.order > 0)
-        .map(|s| UnitQuaternion::from_axis_angle(&s.axis, std::f64::consts::TAU / s.order as f64))
-        .collect();
-    let mut group = vec![UnitQuaternion::identity()];
-    let mut i = 0;
-    while i < group.len() && group.len() < 200 {
-        for g in &gens {
-            let c = group[i] * g;
-            if group.iter().all(|e| e.angle_to(&c) > 1e-6) {
-                group.push(c);
-            }
-        }
-        i += 1;
-    }
-    group
+    ty.symmetric_error(truth, est)
 }
 
 /// One added part: what was true, what the vision said.
