@@ -7,8 +7,6 @@
 //! - from an observed part to an updated graph inside the station alone, for demonstrations
 //!   of 9 and of 50 parts (50-part assemblies are not rendered: the settled-frame figure for
 //!   them is the vision's p99 plus this one's, a bound).
-//!
-//! Also the resident memory after the runs.
 
 use std::path::Path;
 use std::sync::Arc;
@@ -192,16 +190,5 @@ fn main() {
         percentile(&mut vision_all, 0.99),
         fifty_p99,
         percentile(&mut vision_all, 0.99) + fifty_p99
-    );
-    let rss = std::fs::read_to_string("/proc/self/status")
-        .ok()
-        .and_then(|s| {
-            s.lines()
-                .find(|l| l.starts_with("VmRSS:"))
-                .map(str::to_string)
-        });
-    println!(
-        "  resident memory after the runs: {}",
-        rss.unwrap_or_default()
     );
 }
