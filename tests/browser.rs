@@ -302,6 +302,7 @@ fn test_frame() -> Frame {
             [140.0, 105.0],
             [20.0, 105.0],
         ]),
+        note: "test card".into(),
     }
 }
 
@@ -326,7 +327,7 @@ fn live_view_in_chromium_shows_parts_and_follows_the_demonstration() {
     let scene = observe(&task.scene, 2.0, 2.0, 7);
     let mut demo = Demo::new(&cat, &scene);
     let with_frame = |mut s: live::LiveState| {
-        s.frame = Some(test_frame());
+        s.frame = Some(Arc::new(test_frame()));
         s.plan = Some(vec![
             "pick each part from the feeder".into(),
             "insert in demonstration order".into(),

@@ -61,12 +61,13 @@ async fn routes_serve_the_state_and_events_announce_each_update() {
     let sc = scene(&cat, "t3_bolted_stick");
     let mut demo = Demo::new(&cat, &sc);
     let mut state = demo.step().unwrap();
-    state.frame = Some(Frame {
+    state.frame = Some(Arc::new(Frame {
         width: 4,
         height: 2,
         rgb: vec![200; 24],
         aoc: Some(vec![[0.0, 0.0], [3.0, 0.0], [3.0, 1.0]]),
-    });
+        note: "test card".into(),
+    }));
     let (tx, rx) = tokio::sync::watch::channel(state.clone());
     let listener = live::bind("127.0.0.1:0".parse().unwrap()).await.unwrap();
     let addr = listener.local_addr().unwrap();
@@ -230,12 +231,13 @@ fn picture_is_written_atomically_into_the_directory() {
 fn a_malformed_frame_is_reported_where_the_frame_would_be() {
     let cat = catalog();
     let state = LiveState {
-        frame: Some(Frame {
+        frame: Some(Arc::new(Frame {
             width: 10,
             height: 10,
             rgb: vec![0; 7],
             aoc: None,
-        }),
+            note: String::new(),
+        })),
         ..LiveState::default()
     };
     let snap = live::Snapshot::of(&cat, &state, 1);

@@ -134,6 +134,21 @@ pub struct ModuleText {
     pub text: String,
 }
 
+/// What `run_module_events` reports while a module goes out and runs, in this order.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum RunEvent<'a> {
+    /// An attempt starts (1 for the first): connecting, then BEGIN.
+    Attempt(u32),
+    /// The server has every byte, with the checksum sent (its RECEIVED).
+    Received { bytes: u32, adler: u32 },
+    /// COMMIT went out: from here on the module may run, and is never resent.
+    Committed,
+    /// The module loaded (LOADED); its entry procedure runs.
+    Loaded,
+    /// A PROGRESS line.
+    Progress(&'a str),
+}
+
 #[derive(Debug, Clone, PartialEq)]
 pub struct RunOutcome {
     pub done: String,
@@ -342,6 +357,20 @@ impl Client {
         m: &ModuleText,
         mut progress: impl FnMut(&str) + Send,
     ) -> Result<RunOutcome, ClientError> {
+        self.run_module_events(m, |e| {
+            if let RunEvent::Progress(line) = e {
+                progress(line)
+            }
+        })
+        .await
+    }
+
+    /// `run_module`, telling `events` each step of the protocol as well as each PROGRESS line.
+    pub async fn run_module_events(
+        &self,
+        m: &ModuleText,
+        mut events: impl FnMut(RunEvent<'_>) + Send,
+    ) -> Result<RunOutcome, ClientError> {
         let ok_name = |s: &str| {
             !s.is_empty()
                 && s.len() <= MAX_NAME
@@ -372,10 +401,11 @@ impl Client {
             if attempt > 0 {
                 tokio::time::sleep(self.backoff(attempt)).await;
             }
+            events(RunEvent::Attempt(attempt + 1));
             let once = async {
                 let mut s = self.connect().await?;
-                self.transfer(&mut s, &begin, bytes).await?;
-                self.follow(&mut s, &mut progress).await
+                self.transfer(&mut s, &begin, bytes, &mut events).await?;
+                self.follow(&mut s, &mut events).await
             };
             match once.await {
                 Ok((done, report)) => {
@@ -405,6 +435,7 @@ impl Client {
         s: &mut TcpStream,
         begin: &Begin,
         bytes: &[u8],
+        events: &mut (dyn FnMut(RunEvent<'_>) + Send),
     ) -> Result<(), ClientError> {
         self.write(s, &begin.encode(), Phase::Begin).await?;
         let f = self.read(s, Phase::Begin, self.cfg.reply_timeout).await?;
@@ -447,6 +478,10 @@ impl Client {
                 ClientError::ChecksumMismatch(what)
             });
         }
+        events(RunEvent::Received {
+            bytes: len,
+            adler: sum,
+        });
         if let Err(e) = self
             .write(
                 s,
@@ -466,10 +501,12 @@ impl Client {
                 e => e,
             });
         }
+        events(RunEvent::Committed);
         let f = self.read(s, Phase::Load, self.cfg.reply_timeout).await?;
         if f.ty != MsgType::Loaded {
             return Err(Self::error_of(&f, Phase::Load, None));
         }
+        events(RunEvent::Loaded);
         Ok(())
     }
 
@@ -477,7 +514,7 @@ impl Client {
     async fn follow(
         &self,
         s: &mut TcpStream,
-        progress: &mut (dyn FnMut(&str) + Send),
+        events: &mut (dyn FnMut(RunEvent<'_>) + Send),
     ) -> Result<(String, Option<String>), ClientError> {
         let mut report: Option<Vec<u8>> = None;
         loop {
@@ -489,7 +526,7 @@ impl Client {
                             phase: Phase::Run,
                             msg: e.to_string(),
                         })?;
-                    progress(&text);
+                    events(RunEvent::Progress(&text));
                 }
                 MsgType::Report => report.get_or_insert_with(Vec::new).extend(&f.payload),
                 MsgType::Done => {

@@ -6,4 +6,6 @@ pub mod client;
 pub mod io;
 pub mod protocol;
 
-pub use client::{Client, ClientConfig, ClientError, ModuleText, Phase, RunOutcome, Status};
+pub use client::{
+    Client, ClientConfig, ClientError, ModuleText, Phase, RunEvent, RunOutcome, Status,
+};

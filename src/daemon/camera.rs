@@ -2,7 +2,9 @@
 //! hands every frame, borrowed from shared memory, to the vision front end, and passes each
 //! part the front end sees added to the main loop. The main loop restarts the front end
 //! when the table changes by other means (a new demonstration, an undo, a resume), giving
-//! it the parts already there so that heights under a new part are right.
+//! it the parts already there so that heights under a new part are right. When the live
+//! view is on, each part (known or not) comes with the settled frame that showed it and its
+//! area of change outlined, copied out of the front end once per observation.
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc as std_mpsc;
@@ -16,16 +18,19 @@ use crate::catalog::Catalog;
 use crate::frames::{CameraModel, FrameCounters, FrameSubscriber};
 use crate::geometry::Pose;
 use crate::plan::PoseRecord;
+use crate::report::live::Frame;
 use crate::scene::ScenePart;
 use crate::vision::classify::Classifier;
 use crate::vision::report::surface_heights;
-use crate::vision::{FrontEnd, VisionConfig};
+use crate::vision::{FrontEnd, Observation, VisionConfig};
 
 pub enum CameraEvent {
-    Part(ObservedPart),
+    /// A recognised part, and the view of it for the live view (when that is on).
+    Part(ObservedPart, Option<Arc<Frame>>),
     /// Something was added that the classifier does not know; it does not enter the scene.
     Unknown {
         area_px: usize,
+        view: Option<Arc<Frame>>,
     },
     Counters(FrameCounters),
     Failed(String),
@@ -43,6 +48,8 @@ pub struct CameraSetup {
     pub classifier: Classifier,
     pub fixed: Vec<ScenePart>,
     pub table_z: f64,
+    /// Copy out the settled frame of each observation for the live view.
+    pub views: bool,
 }
 
 impl CameraSetup {
@@ -91,7 +98,9 @@ pub fn spawn(
                 let mut found = Vec::new();
                 let drained = sub.wait_and_drain(Duration::from_millis(5), |view| {
                     if let Some(obs) = fe.feed(view) {
-                        found.push(obs);
+                        // Taken at once: a later settle in the same drain replaces them.
+                        let seen = setup.views.then(|| view_of(&fe, &obs, &setup.catalog));
+                        found.push((obs, seen.flatten()));
                     }
                 });
                 if let Err(e) = drained {
@@ -99,17 +108,21 @@ pub fn spawn(
                     let _ = tx.blocking_send(CameraEvent::Failed(e.to_string()));
                     std::thread::sleep(Duration::from_millis(100));
                 }
-                for obs in found {
+                for (obs, view) in found {
                     let ev = match (obs.type_index, obs.world_from_part) {
-                        (Some(t), Some(pose)) => CameraEvent::Part(ObservedPart {
-                            id: String::new(),
-                            type_name: setup.catalog.types[t].name.clone(),
-                            observed: PoseRecord::from_pose(&pose),
-                            sigma_t: obs.sigma_t,
-                            sigma_r: obs.sigma_r_deg,
-                        }),
+                        (Some(t), Some(pose)) => CameraEvent::Part(
+                            ObservedPart {
+                                id: String::new(),
+                                type_name: setup.catalog.types[t].name.clone(),
+                                observed: PoseRecord::from_pose(&pose),
+                                sigma_t: obs.sigma_t,
+                                sigma_r: obs.sigma_r_deg,
+                            },
+                            view,
+                        ),
                         _ => CameraEvent::Unknown {
                             area_px: obs.area_px,
+                            view,
                         },
                     };
                     if tx.blocking_send(ev).is_err() {
@@ -126,4 +139,32 @@ pub fn spawn(
             }
         })
         .expect("the camera thread starts")
+}
+
+/// The settled frame that showed `obs`, its area of change outlined, and a line on what the
+/// front end made of it.
+fn view_of(fe: &FrontEnd, obs: &Observation, catalog: &Catalog) -> Option<Arc<Frame>> {
+    let (width, height) = fe.image_size();
+    let rgb = fe.settled_rgb8()?;
+    let outline = fe.last_aoc_outline();
+    let what = match (obs.type_index, obs.world_from_part) {
+        (Some(t), Some(_)) => format!(
+            "{} (p {:.2})",
+            catalog.types[t].name, obs.recognition.probability
+        ),
+        (Some(t), None) => format!("{} without a pose: not added", catalog.types[t].name),
+        _ => "a part the classifier does not know: not added".to_string(),
+    };
+    Some(Arc::new(Frame {
+        width,
+        height,
+        rgb,
+        aoc: (outline.len() >= 3).then_some(outline),
+        note: format!(
+            "{what}; area of change {} px, top at {:.1} mm{}",
+            obs.area_px,
+            obs.h_top,
+            if obs.used_depth { " (depth)" } else { "" }
+        ),
+    }))
 }

@@ -7,10 +7,11 @@ pub mod camera;
 pub mod config;
 pub mod control;
 pub mod journal;
+mod live;
 pub mod notify;
 mod programmer;
 mod run;
 pub mod station;
 
 pub use programmer::CellProgrammer;
-pub use run::{run, DaemonError, ExecError, ExecFuture, Program, Programmer};
+pub use run::{run, DaemonError, ExecError, ExecEvents, ExecFuture, Program, Programmer};

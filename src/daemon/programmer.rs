@@ -6,7 +6,7 @@ use std::path::Path;
 use std::time::Duration;
 
 use super::config::ControllerSection;
-use super::run::{ExecError, ExecFuture, Program, Programmer};
+use super::run::{ExecError, ExecEvents, ExecFuture, Program, Programmer};
 use crate::arm::Robot;
 use crate::catalog::Catalog;
 use crate::cell::{parse_cell, CellConfig};
@@ -83,10 +83,11 @@ impl Programmer for CellProgrammer {
             module: crate::rapid::module_name(&plan),
             entry: crate::rapid::entry_name(&plan),
             text,
+            steps: Some(crate::report::live::plan_steps(&plan)),
         })
     }
 
-    fn execute(&self, program: Program) -> ExecFuture {
+    fn execute(&self, program: Program, mut events: ExecEvents) -> ExecFuture {
         let client = self.client.clone();
         Box::pin(async move {
             let m = ModuleText {
@@ -96,10 +97,12 @@ impl Programmer for CellProgrammer {
             };
             let module = m.module.clone();
             match client
-                .run_module(
-                    &m,
-                    |line| tracing::info!(module = %module, "controller: {line}"),
-                )
+                .run_module_events(&m, |e| {
+                    if let crate::controller::RunEvent::Progress(line) = e {
+                        tracing::info!(module = %module, "controller: {line}");
+                    }
+                    events(e);
+                })
                 .await
             {
                 Ok(out) => Ok(match out.report {

@@ -20,7 +20,6 @@ use super::notify::Notifier;
 use super::station::{describe, Phase, SendState, Station, StationError};
 use crate::catalog::{parse_catalog, Catalog};
 use crate::frames::FrameCounters;
-use crate::report::live::LiveState;
 use crate::scene::{write_result, InferenceResult, ScenePart};
 use std::sync::atomic::AtomicBool;
 
@@ -63,6 +62,9 @@ pub struct Program {
     /// The procedure the controller runs.
     pub entry: String,
     pub text: String,
+    /// The plan in words, one line a part, for the live view; None for a module read back
+    /// from its file.
+    pub steps: Option<Vec<String>>,
 }
 
 /// Why a module did not run through.
@@ -77,6 +79,10 @@ pub struct ExecError {
 pub type ExecFuture =
     std::pin::Pin<Box<dyn std::future::Future<Output = Result<String, ExecError>> + Send>>;
 
+/// Told each step of a module's way to the controller (received, committed, loaded,
+/// progress lines), for the live view.
+pub type ExecEvents = Box<dyn FnMut(crate::controller::RunEvent<'_>) + Send>;
+
 /// Turns a finished demonstration into a RAPID module and runs it on the controller.
 /// Planning and emitting are pure and quick; running is the slow part and is async.
 pub trait Programmer: Send + Sync {
@@ -88,7 +94,7 @@ pub trait Programmer: Send + Sync {
         demo: &str,
     ) -> Result<Program, String>;
     /// Sends the module and follows it to its end: `Ok(report)` when it ran through.
-    fn execute(&self, program: Program) -> ExecFuture;
+    fn execute(&self, program: Program, events: ExecEvents) -> ExecFuture;
 }
 
 struct Loaded {
@@ -204,6 +210,7 @@ pub async fn run(config_path: &Path) -> Result<(), DaemonError> {
                 classifier: classifier.clone(),
                 fixed: loaded.fixed.clone(),
                 table_z: loaded.table_z,
+                views: loaded.cfg.daemon.live_port.is_some(),
             };
             info!(camera = %setup.camera, "camera thread: waiting for frames");
             Some(camera::spawn(
@@ -233,30 +240,18 @@ pub async fn run(config_path: &Path) -> Result<(), DaemonError> {
     let (cmd_tx, mut cmd_rx) = mpsc::channel::<Command>(64);
     let server = tokio::spawn(control::serve(listener, cmd_tx));
     let (exec_tx, mut exec_rx) = mpsc::channel::<Executed>(8);
-    let live = match loaded.cfg.daemon.live_port {
-        None => None,
+    let mut live = match loaded.cfg.daemon.live_port {
         Some(port) => {
-            let addr = std::net::SocketAddr::from(([127, 0, 0, 1], port));
-            match crate::report::live::bind(addr).await {
-                Ok(listener) => {
-                    let (tx, rx) = tokio::sync::watch::channel(LiveState::default());
-                    tokio::spawn(crate::report::live::serve(
-                        listener,
-                        loaded.catalog.clone(),
-                        rx,
-                    ));
-                    info!("live view on http://{addr}/");
-                    Some(tx)
-                }
-                Err(e) => {
-                    // The view is for people watching; the station works without it.
-                    error!("live view: {e}");
-                    None
-                }
-            }
+            super::live::start(
+                port,
+                loaded.catalog.clone(),
+                loaded.cfg.state_dir.clone(),
+                loaded.cfg.controller.address.clone(),
+            )
+            .await
         }
+        None => None,
     };
-    let mut live_revision = u64::MAX;
 
     let hooks = std::env::var("TEACHCELL_TEST_HOOKS").is_ok_and(|v| v == "1");
     let ping_every = notifier
@@ -278,6 +273,7 @@ pub async fn run(config_path: &Path) -> Result<(), DaemonError> {
         sending: &mut sending,
         retry_at: &mut retry_at,
         backoff: &mut backoff,
+        live: live.as_ref().map(|l| l.handle()),
     };
     // A module written before a restart but not run through is sent again where safe.
     send_pending_if_safe(&mut station, &mut ctx);
@@ -327,11 +323,17 @@ pub async fn run(config_path: &Path) -> Result<(), DaemonError> {
             }
             Some(done) = exec_rx.recv() => executed(&mut station, &mut ctx, done, &retry),
             Some(ev) = cam_rx.recv() => match ev {
-                CameraEvent::Part(part) => {
+                CameraEvent::Part(part, view) => {
+                    if let (Some(l), Some(v)) = (live.as_mut(), view) {
+                        l.frame(v);
+                    }
                     let r = add_part(&mut station, part, &mut last_change);
                     log_response("camera", &r);
                 }
-                CameraEvent::Unknown { area_px } => {
+                CameraEvent::Unknown { area_px, view } => {
+                    if let (Some(l), Some(v)) = (live.as_mut(), view) {
+                        l.frame(v);
+                    }
                     station.counters.parts_rejected += 1;
                     warn!(area_px, "the camera saw a part the classifier does not know: not added");
                 }
@@ -388,11 +390,8 @@ pub async fn run(config_path: &Path) -> Result<(), DaemonError> {
             }
         }
         notifier.status(&status_line(&station));
-        if let Some(tx) = &live {
-            if station.revision != live_revision {
-                live_revision = station.revision;
-                update_live(&station, tx);
-            }
+        if let Some(l) = live.as_mut() {
+            l.update(&station, status_line(&station));
         }
     }
     notifier.stopping();
@@ -412,36 +411,7 @@ struct Ctx<'a> {
     /// When to try a module again that did not reach the controller.
     retry_at: &'a mut Option<Instant>,
     backoff: &'a mut Duration,
-}
-
-/// The live view's state: the refined result so far, what the program is doing, and the
-/// picture kept in the state directory.
-fn update_live(st: &Station, tx: &tokio::sync::watch::Sender<LiveState>) {
-    let result = (!st.parts().is_empty()).then(|| st.refined());
-    let mut progress = vec![status_line(st)];
-    if let Some(p) = &st.pending_program {
-        progress.push(format!("{}: {:?}", p.module, p.state));
-    }
-    if let Some((ok, detail)) = &st.last_execution {
-        let first = detail.lines().next().unwrap_or_default();
-        let short: String = first.chars().take(200).collect();
-        progress.push(format!(
-            "controller: {} {short}",
-            if *ok { "ran" } else { "failed" }
-        ));
-    }
-    let state = LiveState {
-        frame: None,
-        result,
-        plan: None,
-        progress,
-    };
-    if state.result.is_some() {
-        if let Err(e) = crate::report::live::write_picture(st.state_dir(), st.catalog(), &state) {
-            warn!("live picture: {e}");
-        }
-    }
-    let _ = tx.send(state);
+    live: Option<super::live::LiveHandle>,
 }
 
 fn add_part(
@@ -584,6 +554,7 @@ fn finish(st: &mut Station, ctx: &mut Ctx) -> Response {
                         module: p.module.clone(),
                         entry: p.entry.clone(),
                         text,
+                        steps: None,
                     };
                     match start_execution(st, ctx, program) {
                         Ok(()) => Response::ok(format!("{} sent again", p.module)),
@@ -613,7 +584,11 @@ fn finish(st: &mut Station, ctx: &mut Ctx) -> Response {
         return Response::ok(format!("refined: {}", result_path.display()));
     };
     let demo = st.demo.clone();
-    let program = match programmer.program(&result, st.catalog(), &demo) {
+    let planned = programmer.program(&result, st.catalog(), &demo);
+    if let Some(l) = &ctx.live {
+        l.planned(planned.as_ref().map_err(String::as_str));
+    }
+    let program = match planned {
         Ok(m) => m,
         Err(detail) => {
             let _ = st.record(Entry::Failed {
@@ -656,8 +631,16 @@ fn start_execution(st: &mut Station, ctx: &mut Ctx, program: Program) -> Result<
     *ctx.retry_at = None;
     let tx = ctx.exec_tx.clone();
     let demo = st.demo.clone();
+    let live = ctx.live.clone();
+    let events: ExecEvents = match &live {
+        Some(l) => l.sending(&program),
+        None => Box::new(|_| {}),
+    };
     tokio::spawn(async move {
-        let result = programmer.execute(program).await;
+        let result = programmer.execute(program, events).await;
+        if let Some(l) = &live {
+            l.executed(&result);
+        }
         let _ = tx.send(Executed { demo, result }).await;
     });
     Ok(())
@@ -688,6 +671,7 @@ fn send_pending_if_safe(st: &mut Station, ctx: &mut Ctx) {
                 module: p.module,
                 entry: p.entry,
                 text,
+                steps: None,
             };
             if let Err(e) = start_execution(st, ctx, program) {
                 error!("{e}");

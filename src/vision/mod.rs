@@ -11,6 +11,7 @@ pub mod classify;
 pub mod image;
 pub mod pose;
 pub mod report;
+mod snapshot;
 pub mod train;
 
 use crate::catalog::Catalog;
@@ -110,6 +111,8 @@ pub struct FrontEnd {
     /// World z of the top surface seen at each pixel (accumulated heights).
     heights: Vec<f32>,
     observations: Vec<Observation>,
+    /// Convex hull of the last observation's AOC (pixel centres at integers), for `snapshot`.
+    last_aoc: Vec<[f64; 2]>,
     /// Frames whose size did not match the camera model.
     pub mismatched_frames: u64,
 }
@@ -150,6 +153,7 @@ impl FrontEnd {
             reference: None,
             heights,
             observations: Vec::new(),
+            last_aoc: Vec::new(),
             mismatched_frames: 0,
         }
     }
@@ -409,6 +413,7 @@ impl FrontEnd {
             })
             .unwrap_or(10.0);
         let sigma_r_deg = (sigma_t / half_len).atan().to_degrees().clamp(0.5, 5.0);
+        self.last_aoc = hull_img;
         Some(Observation {
             type_index,
             recognition,

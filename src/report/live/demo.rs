@@ -53,10 +53,14 @@ impl<'c> Demo<'c> {
         let method = Method::Ag(Prior::ExactPair);
         let result = to_result(&p, method, &outcome, start.elapsed().as_secs_f64() * 1e3);
         LiveState {
-            frame: None,
+            status: format!(
+                "replayed demonstration: {} parts, {} relations",
+                result.parts.iter().filter(|p| !p.fixed).count(),
+                result.relations.len()
+            ),
             result: Some(result),
-            plan: None,
             progress: self.progress.clone(),
+            ..LiveState::default()
         }
     }
 

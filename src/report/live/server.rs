@@ -4,7 +4,8 @@
 //! fetches `/view.json`, so it updates at once without polling.
 //!
 //! Routes: `/` the page (rendered with the current state, so it is complete without
-//! script), `/view.json`, `/picture.svg`, `/frame.png`, `/events`.
+//! script), `/view.json`, `/picture.svg`, `/sheet.svg` (the state directory's sheet, the
+//! frame inlined by reference), `/frame.png`, `/events`.
 
 use super::{LiveState, Snapshot};
 use crate::catalog::Catalog;
@@ -43,28 +44,74 @@ pub async fn bind(addr: SocketAddr) -> Result<TcpListener, LiveError> {
         .map_err(|source| LiveError::Bind { addr, source })
 }
 
-/// Serves the live view until the listener fails for good (transient accept errors are
-/// waited out). States come from `states`; when its sender is dropped the last state stays
-/// on view.
-pub async fn serve(
-    listener: TcpListener,
+/// Called with each snapshot as soon as it is rendered, before it is served, and whether
+/// its frame is new (the daemon writes the state directory's sheet from it).
+pub type OnSnapshot = Box<dyn FnMut(&Snapshot, bool) + Send>;
+
+/// Renders each state arriving on `states` into a snapshot, one at a time and off the async
+/// threads (`spawn_blocking`): a state that arrives while one renders waits, and of several
+/// that arrive meanwhile only the newest is rendered, so an older one never overtakes a
+/// newer. A frame already rendered is not encoded again. When the sender is dropped the
+/// last snapshot stays.
+pub fn spawn_renderer(
     catalog: Arc<Catalog>,
     mut states: watch::Receiver<LiveState>,
-) -> std::io::Result<()> {
-    let first = Snapshot::of(&catalog, &states.borrow_and_update().clone(), 1);
-    let (snap_tx, snap_rx) = watch::channel(Arc::new(first));
+    mut on_snapshot: Option<OnSnapshot>,
+) -> watch::Receiver<Arc<Snapshot>> {
+    let first = Arc::new(Snapshot::of(
+        &catalog,
+        &states.borrow_and_update().clone(),
+        1,
+    ));
+    if let Some(f) = on_snapshot.as_mut() {
+        f(&first, first.frame.is_some());
+    }
+    let (snap_tx, snap_rx) = watch::channel(first);
     tokio::spawn(async move {
         let mut version = 1;
         while states.changed().await.is_ok() {
             // Clone out of the channel first: rendering must not hold up the sender.
             let state = states.borrow_and_update().clone();
             version += 1;
-            let snap = Snapshot::of(&catalog, &state, version);
+            let prev = snap_tx.borrow().clone();
+            let catalog = catalog.clone();
+            let mut hook = on_snapshot.take();
+            let job = tokio::task::spawn_blocking(move || {
+                let snap = Snapshot::next(&catalog, &state, version, Some(&prev));
+                if let Some(f) = hook.as_mut() {
+                    f(&snap, snap.frame_version == version && snap.frame.is_some());
+                }
+                (snap, hook)
+            });
+            let Ok((snap, hook)) = job.await else {
+                // A render that panicked loses that update, not the view.
+                continue;
+            };
+            on_snapshot = hook;
             if snap_tx.send(Arc::new(snap)).is_err() {
                 break;
             }
         }
     });
+    snap_rx
+}
+
+/// Serves the live view until the listener fails for good (transient accept errors are
+/// waited out). States come from `states`; when its sender is dropped the last state stays
+/// on view.
+pub async fn serve(
+    listener: TcpListener,
+    catalog: Arc<Catalog>,
+    states: watch::Receiver<LiveState>,
+) -> std::io::Result<()> {
+    serve_snapshots(listener, spawn_renderer(catalog, states, None)).await
+}
+
+/// Serves rendered snapshots (from `spawn_renderer`).
+pub async fn serve_snapshots(
+    listener: TcpListener,
+    snap_rx: watch::Receiver<Arc<Snapshot>>,
+) -> std::io::Result<()> {
     loop {
         let stream = match listener.accept().await {
             Ok((stream, _)) => stream,
@@ -156,8 +203,27 @@ async fn handle(
                 .await
             }
         },
+        "/sheet.svg" => match super::sheet(&snap) {
+            // The sheet names its frame as a file beside it; served here, that is /frame.png.
+            Ok(svg) => {
+                let svg = svg.replace(
+                    &format!("href=\"{}\"", super::FRAME_FILE),
+                    "href=\"/frame.png\"",
+                );
+                respond(&mut stream, "200 OK", "image/svg+xml", svg.as_bytes()).await
+            }
+            Err(e) => {
+                respond(
+                    &mut stream,
+                    "500 Internal Server Error",
+                    "text/plain",
+                    e.as_bytes(),
+                )
+                .await
+            }
+        },
         "/frame.png" => match &snap.frame_png {
-            Some(png) => respond(&mut stream, "200 OK", "image/png", png).await,
+            Some(png) => respond(&mut stream, "200 OK", "image/png", png.as_slice()).await,
             None => {
                 respond(
                     &mut stream,
@@ -262,8 +328,32 @@ fn page(snap: &Snapshot) -> String {
                 Some(svg) => out.push_str(svg),
                 None => out.push_str("<div class=\"none\">no camera frame yet</div>"),
             },
-            "PLAN" => out.push_str(&lines(snap.plan.as_deref(), "ol", "no plan yet")),
-            "PROGRESS" => out.push_str(&lines(Some(&snap.progress), "ul", "no progress yet")),
+            "STATUS" => out.push_str(&esc(&snap.status)),
+            "FRAME_NOTE" => out.push_str(&esc(snap.frame_note().unwrap_or_default())),
+            "PLAN" => match (&snap.plan, &snap.plan_error) {
+                (None, Some(e)) => {
+                    out.push_str(&format!("<div class=\"error\">no plan: {}</div>", esc(e)))
+                }
+                _ => out.push_str(&lines(snap.plan.as_deref(), "ol", "no plan yet")),
+            },
+            "PROGRESS" => out.push_str(&lines(Some(&snap.progress), "ul", "nothing sent yet")),
+            "VERDICTS" => {
+                if snap.verdicts.is_empty() {
+                    out.push_str("<div class=\"none\">no verdict yet</div>");
+                } else {
+                    out.push_str("<ul>");
+                    for v in &snap.verdicts {
+                        out.push_str(&format!(
+                            "<li class=\"{}\" data-part=\"{}\">{}: {}</li>",
+                            if v.ok { "ok" } else { "off" },
+                            esc(&v.part),
+                            esc(&v.part),
+                            esc(&v.detail)
+                        ));
+                    }
+                    out.push_str("</ul>");
+                }
+            }
             other => {
                 out.push_str("{{");
                 out.push_str(other);

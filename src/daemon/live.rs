@@ -1,0 +1,308 @@
+//! The daemon's side of the live view (`daemon.live_port`): it keeps one `LiveState` in a
+//! watch channel and changes it in place as things happen — the camera's latest settled
+//! frame with its area of change, the station's result after each change, the plan at
+//! finish, each step of a module's way to the controller and back, the verdict per part.
+//! Rendering, the sheet in the state directory and serving happen off the main loop
+//! (`report::live::spawn_renderer`, which renders the newest state only, one at a time).
+//! The refinement of the current graph for the view still runs on the main loop (about
+//! 20 ms at 50 parts): the graph's state lives in the station and cannot be handed off.
+
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::sync::Arc;
+
+use tokio::sync::watch;
+use tracing::{error, info, warn};
+
+use super::run::{ExecError, ExecEvents, Program};
+use super::station::{SendState, Station};
+use crate::catalog::Catalog;
+use crate::controller::RunEvent;
+use crate::report::live::{self, Frame, LiveState};
+
+/// Owned by the main loop.
+pub struct Live {
+    handle: LiveHandle,
+    /// The station revision last shown.
+    revision: u64,
+    demo: String,
+    /// A frame to show with the next update.
+    frame: Option<Arc<Frame>>,
+}
+
+/// A cheap clone of the live view's sender, for the finish and the module's sender task.
+#[derive(Clone)]
+pub struct LiveHandle {
+    tx: watch::Sender<LiveState>,
+    controller: String,
+}
+
+/// Binds `127.0.0.1:port` and starts the renderer (which also writes `state_dir/live.svg`
+/// and `live-frame.png`) and the server. None when the port cannot be had: the station
+/// works without its view.
+pub async fn start(
+    port: u16,
+    catalog: Arc<Catalog>,
+    state_dir: PathBuf,
+    controller: String,
+) -> Option<Live> {
+    let addr = SocketAddr::from(([127, 0, 0, 1], port));
+    let listener = match live::bind(addr).await {
+        Ok(l) => l,
+        Err(e) => {
+            error!("live view: {e}");
+            return None;
+        }
+    };
+    let (tx, rx) = watch::channel(LiveState::default());
+    let write: live::OnSnapshot = Box::new(move |snap, frame_is_new| {
+        if let Err(e) = live::write_snapshot(&state_dir, snap, frame_is_new) {
+            warn!("live picture in {}: {e}", state_dir.display());
+        }
+    });
+    let snaps = live::spawn_renderer(catalog, rx, Some(write));
+    tokio::spawn(async move {
+        if let Err(e) = live::serve_snapshots(listener, snaps).await {
+            error!("live view: {e}");
+        }
+    });
+    info!("live view on http://{addr}/");
+    Some(Live {
+        handle: LiveHandle { tx, controller },
+        revision: u64::MAX,
+        demo: String::new(),
+        frame: None,
+    })
+}
+
+impl Live {
+    pub fn handle(&self) -> LiveHandle {
+        self.handle.clone()
+    }
+
+    /// The settled frame of the camera's latest observation; shown with the next update.
+    pub fn frame(&mut self, frame: Arc<Frame>) {
+        self.frame = Some(frame);
+    }
+
+    /// After each event of the main loop: the station's state when it changed (its result
+    /// refined, the module's state, the verdicts), and a new frame; one update for both.
+    pub fn update(&mut self, st: &Station, status: String) {
+        let frame = self.frame.take();
+        if st.revision == self.revision && frame.is_none() {
+            return;
+        }
+        let changed = (st.revision != self.revision).then(|| {
+            self.revision = st.revision;
+            let result = (!st.parts().is_empty()).then(|| st.refined());
+            let new_demo = st.demo != self.demo;
+            self.demo = st.demo.clone();
+            (result, new_demo)
+        });
+        let module = st.pending_program.as_ref().map(|p| {
+            let how = match p.state {
+                SendState::NotSent => "written, not sent yet",
+                SendState::Retry => "not delivered; sent again after a pause",
+                SendState::Uncertain => "being sent (or the daemon stopped while it was)",
+                SendState::Failed => "failed on the controller; `ctl finish` sends it again",
+            };
+            format!("module {}: {how}", p.module)
+        });
+        let execution = st.last_execution.clone();
+        self.handle.tx.send_modify(|s| {
+            if let Some(f) = frame {
+                s.frame = Some(f);
+            }
+            let Some((result, new_demo)) = changed else {
+                return;
+            };
+            if new_demo {
+                // A new demonstration: what was planned and sent belongs to the old one.
+                s.plan = None;
+                s.plan_error = None;
+                s.progress.clear();
+                s.verdicts.clear();
+            }
+            s.status = match (&module, &execution) {
+                (Some(m), _) => format!("{status}; {m}"),
+                (None, Some((true, _))) => format!("{status}; the module ran through"),
+                _ => status,
+            };
+            s.verdicts = match (&execution, &result) {
+                (Some((true, report)), Some(r)) => live::verdicts(r, report).unwrap_or_default(),
+                _ => Vec::new(),
+            };
+            s.result = result;
+        });
+    }
+}
+
+impl LiveHandle {
+    /// The plan made at finish, in words; or why there is none.
+    pub fn planned(&self, plan: Result<&Program, &str>) {
+        self.tx.send_modify(|s| {
+            s.progress.clear();
+            s.verdicts.clear();
+            match plan {
+                Ok(p) => {
+                    if let Some(steps) = &p.steps {
+                        s.plan = Some(steps.clone());
+                    }
+                    s.plan_error = None;
+                }
+                Err(e) => {
+                    s.plan = None;
+                    s.plan_error = Some(e.to_string());
+                }
+            }
+        });
+    }
+
+    /// The module goes out; the events of its way to the controller follow.
+    pub fn sending(&self, program: &Program) -> ExecEvents {
+        let line = format!(
+            "sending {} ({} bytes) to {}",
+            program.module,
+            program.text.len(),
+            self.controller
+        );
+        self.tx.send_modify(|s| {
+            s.verdicts.clear();
+            s.progress.push(line);
+        });
+        let steps = step_of_line(&program.text);
+        let tx = self.tx.clone();
+        let entry = program.entry.clone();
+        Box::new(move |e: RunEvent<'_>| {
+            let line = match e {
+                RunEvent::Attempt(1) => return,
+                RunEvent::Attempt(n) => format!("attempt {n}"),
+                RunEvent::Received { bytes, adler } => {
+                    format!(
+                        "received by the controller: {bytes} bytes, Adler-32 0x{adler:08x} as sent"
+                    )
+                }
+                RunEvent::Committed => "committed: the controller loads it".to_string(),
+                RunEvent::Loaded => format!("loaded: {entry} executing"),
+                RunEvent::Progress(p) => executing(p, &steps),
+            };
+            tx.send_modify(|s| {
+                // One line follows the execution; the controller's own messages stay.
+                if line.starts_with("executing ")
+                    && s.progress
+                        .last()
+                        .is_some_and(|l| l.starts_with("executing "))
+                {
+                    *s.progress.last_mut().expect("checked") = line;
+                } else {
+                    s.progress.push(line);
+                }
+            });
+        })
+    }
+
+    /// How the module's run ended, as the sender saw it.
+    pub fn executed(&self, result: &Result<String, ExecError>) {
+        let line = match result {
+            Ok(report) => match serde_json::from_str::<serde_json::Value>(report) {
+                Ok(r) if r["format"] == "teachcell.sim-report/1" => format!(
+                    "ran through: {:.1} s of simulated time, {} parts released",
+                    r["time_s"].as_f64().unwrap_or(0.0),
+                    r["parts"].as_array().map_or(0, |p| p.len())
+                ),
+                // A real controller says only that it is done.
+                _ => format!(
+                    "ran through: {} (this controller reports no poses, so no verdict per part)",
+                    first_line(report)
+                ),
+            },
+            Err(e) if e.nothing_ran => {
+                format!("not delivered, nothing ran: {}", first_line(&e.detail))
+            }
+            Err(e) => format!("failed: {}", first_line(&e.detail)),
+        };
+        self.tx.send_modify(|s| s.progress.push(line));
+    }
+}
+
+fn first_line(s: &str) -> String {
+    s.lines()
+        .next()
+        .unwrap_or_default()
+        .chars()
+        .take(200)
+        .collect()
+}
+
+/// For each line of a module the emitter wrote (1-based, index 0 unused), the step it
+/// belongs to and what the line does, from the emitter's comments (`! Step 2: part
+/// stick3_1 (type stick3), grasp g` before a step, `! insert` after a move).
+fn step_of_line(text: &str) -> Vec<Option<String>> {
+    let mut out = vec![None];
+    let mut step: Option<String> = None;
+    for line in text.lines() {
+        let l = line.trim();
+        if let Some(rest) = l.strip_prefix("! Step ") {
+            // `1: part cube1 (type cube), grasp g` → `1, cube1`
+            let head = rest.split(" (type").next().unwrap_or(rest);
+            step = Some(head.replacen(": part ", ", ", 1));
+        } else if l.starts_with("ENDPROC") {
+            step = None;
+        }
+        let role = l
+            .split_once("; !")
+            .map(|(_, c)| c.trim().to_string())
+            .filter(|c| !c.is_empty());
+        out.push(match (&step, role) {
+            (Some(s), Some(r)) => Some(format!("step {s}: {r}")),
+            (Some(s), None) => Some(format!("step {s}")),
+            (None, _) => None,
+        });
+    }
+    out
+}
+
+/// A PROGRESS line in words: the sim's `line 40: MoveL` with the step it is part of.
+fn executing(p: &str, steps: &[Option<String>]) -> String {
+    let at = p
+        .strip_prefix("line ")
+        .and_then(|r| r.split_once(": "))
+        .and_then(|(n, what)| Some((n.parse::<usize>().ok()?, what)));
+    match at {
+        Some((n, what)) => match steps.get(n).cloned().flatten() {
+            Some(step) => format!("executing line {n}: {what} ({step})"),
+            None => format!("executing line {n}: {what}"),
+        },
+        None => format!("controller: {p}"),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn progress_lines_name_their_step_from_the_emitted_module() {
+        let text = include_str!("../../tests/data/rapid/two_parts.mod");
+        let steps = step_of_line(text);
+        let line = text
+            .lines()
+            .position(|l| l.contains("! insert"))
+            .expect("an insertion")
+            + 1;
+        let shown = executing(&format!("line {line}: MoveL"), &steps);
+        assert_eq!(
+            shown,
+            format!("executing line {line}: MoveL (step 1, cube1: insert)")
+        );
+        // Before the first step (ConfJ, home) there is no step to name.
+        assert_eq!(
+            executing("line 3: ConfJ", &steps),
+            "executing line 3: ConfJ"
+        );
+        assert_eq!(
+            executing("TPWrite: hello", &steps),
+            "controller: TPWrite: hello"
+        );
+    }
+}
