@@ -46,7 +46,11 @@ pub fn plan_steps(plan: &Plan) -> Vec<String> {
                                 .target(target)
                                 .map(|t| {
                                     let p = t.wobj_from_tcp.t;
-                                    format!(" to ({:.1}, {:.1}, {:.1}) mm", p[0], p[1], p[2])
+                                    // What rounds to zero prints as 0.0, not -0.0.
+                                    let mm = |x: f64| {
+                                        format!("{:.1}", if x.abs() < 0.05 { 0.0 } else { x })
+                                    };
+                                    format!(" to TCP ({}, {}, {}) mm", mm(p[0]), mm(p[1]), mm(p[2]))
                                 })
                                 .unwrap_or_default();
                             format!("insert along {}{at}", dir(s.insert_direction))
