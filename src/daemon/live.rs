@@ -5,7 +5,8 @@
 //! Rendering, the sheet in the state directory and serving happen off the main loop
 //! (`report::live::spawn_renderer`, which renders the newest state only, one at a time).
 //! The refinement of the current graph for the view still runs on the main loop (about
-//! 20 ms at 50 parts): the graph's state lives in the station and cannot be handed off.
+//! 20 ms at 50 parts), once per change of the graph: its state lives in the station and
+//! cannot be handed to another thread without a copy of it (`infer::Incremental` has none).
 
 use std::net::SocketAddr;
 use std::path::PathBuf;
@@ -28,6 +29,10 @@ pub struct Live {
     demo: String,
     /// A frame to show with the next update.
     frame: Option<Arc<Frame>>,
+    /// The station's solve count the view's result was refined at: the graph changes only
+    /// with a solve, so the program's steps after finish cost no refinement.
+    refined_at: u64,
+    refined: Option<crate::scene::InferenceResult>,
 }
 
 /// A cheap clone of the live view's sender, for the finish and the module's sender task.
@@ -72,6 +77,8 @@ pub async fn start(
         revision: u64::MAX,
         demo: String::new(),
         frame: None,
+        refined_at: u64::MAX,
+        refined: None,
     })
 }
 
@@ -94,7 +101,11 @@ impl Live {
         }
         let changed = (st.revision != self.revision).then(|| {
             self.revision = st.revision;
-            let result = (!st.parts().is_empty()).then(|| st.refined());
+            if st.counters.solves != self.refined_at {
+                self.refined_at = st.counters.solves;
+                self.refined = (!st.parts().is_empty()).then(|| st.refined());
+            }
+            let result = self.refined.clone();
             let new_demo = st.demo != self.demo;
             self.demo = st.demo.clone();
             (result, new_demo)
