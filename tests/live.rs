@@ -459,3 +459,39 @@ fn the_sheet_shows_what_the_page_shows() {
     ));
     assert_eq!(again.frame_version, 3);
 }
+
+#[tokio::test]
+async fn the_renderer_renders_the_newest_state_and_never_an_older_one_after_it() {
+    let cat = Arc::new(catalog());
+    let mut demo = Demo::new(&cat, &scene(&cat, "t7_real_task"));
+    let (tx, rx) = tokio::sync::watch::channel(LiveState::default());
+    let seen = Arc::new(std::sync::Mutex::new(Vec::new()));
+    let log = seen.clone();
+    let mut snaps = live::spawn_renderer(
+        cat.clone(),
+        rx,
+        Some(Box::new(move |snap, _| {
+            log.lock().unwrap().push((snap.version, snap.parts.len()))
+        })),
+    );
+    let mut last = 0;
+    while let Some(s) = demo.step() {
+        last = s.result.as_ref().unwrap().parts.len();
+        tx.send(s).unwrap();
+        // Some states go while one renders, some wait: both orders happen.
+        tokio::task::yield_now().await;
+    }
+    tokio::time::timeout(WAIT, async {
+        while snaps.borrow_and_update().parts.len() != last {
+            snaps.changed().await.unwrap();
+        }
+    })
+    .await
+    .expect("the last state is rendered");
+    let seen = seen.lock().unwrap().clone();
+    assert!(
+        seen.windows(2).all(|w| w[0].0 < w[1].0 && w[0].1 <= w[1].1),
+        "rendered out of order: {seen:?}"
+    );
+    assert_eq!(seen.last().unwrap().1, last);
+}

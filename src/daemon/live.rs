@@ -177,9 +177,21 @@ impl LiveHandle {
             program.text.len(),
             self.controller
         );
+        // A module read back from its file (a resend after a restart) has no plan with it;
+        // its comments still say what each step does.
+        let read_back = program
+            .steps
+            .is_none()
+            .then(|| plan_from_module(&program.text))
+            .filter(|p| !p.is_empty());
         self.tx.send_modify(|s| {
             s.verdicts.clear();
             s.progress.push(line);
+            if s.plan.is_none() {
+                if let Some(p) = read_back {
+                    s.plan = Some(p);
+                }
+            }
         });
         let steps = step_of_line(&program.text);
         let tx = self.tx.clone();
@@ -273,6 +285,49 @@ fn step_of_line(text: &str) -> Vec<Option<String>> {
     out
 }
 
+/// The plan in words from the emitter's comments of a module: per step its part, type and
+/// grasp, insertion axis and the relations behind it.
+fn plan_from_module(text: &str) -> Vec<String> {
+    let mut out: Vec<String> = Vec::new();
+    let mut relations: Vec<String> = Vec::new();
+    let mut in_relations = false;
+    // Each step's line is finished once, when the next step starts or the text ends.
+    let close = |out: &mut Vec<String>, relations: &mut Vec<String>| {
+        if let Some(last) = out.last_mut() {
+            if !relations.is_empty() {
+                last.push_str(&format!(" — {}", relations.join("; ")));
+            }
+            last.push_str(" (read back from the module)");
+        }
+        relations.clear();
+    };
+    for line in text.lines() {
+        let l = line.trim();
+        if let Some(rest) = l.strip_prefix("! Step ") {
+            close(&mut out, &mut relations);
+            in_relations = false;
+            // `1: part cube1 (type cube), grasp g` → `cube1 (cube), grasp g`
+            let rest = rest.split_once(": part ").map_or(rest, |(_, r)| r);
+            out.push(rest.replacen(" (type ", " (", 1));
+        } else if let Some(rest) = l.strip_prefix("! Insert ") {
+            let along = rest.split_once(" along ").map_or("", |(_, a)| a);
+            let along = along.trim_end_matches("; relations:");
+            if let Some(last) = out.last_mut() {
+                last.push_str(&format!(": insert along {along}"));
+            }
+            in_relations = true;
+        } else if let (true, Some(r)) = (in_relations, l.strip_prefix("!   ")) {
+            if r != "(none recognised)" {
+                relations.push(r.to_string());
+            }
+        } else {
+            in_relations = false;
+        }
+    }
+    close(&mut out, &mut relations);
+    out
+}
+
 /// A PROGRESS line in words: the sim's `line 40: MoveL` with the step it is part of.
 fn executing(p: &str, steps: &[Option<String>]) -> String {
     let at = p
@@ -314,6 +369,18 @@ mod tests {
         assert_eq!(
             executing("TPWrite: hello", &steps),
             "controller: TPWrite: hello"
+        );
+    }
+
+    #[test]
+    fn a_module_read_back_still_gives_its_plan() {
+        let text = include_str!("../../tests/data/rapid/two_parts.mod");
+        assert_eq!(
+            plan_from_module(text),
+            [
+                "cube1 (cube), grasp pinch_top: insert along [0, 0, -1] — coplanar plate.top ~ \
+              cube1.bottom; colinear plate.hole_r5_c6 ~ cube1.hole_z (read back from the module)"
+            ]
         );
     }
 }

@@ -22,6 +22,8 @@ const FRAME_W: f64 = 480.0;
 const GAP: f64 = 16.0;
 /// Longest text line on the sheet, characters; longer ones end in "…".
 const MAX_CHARS: usize = 120;
+/// Around everything.
+const MARGIN: f64 = 12.0;
 
 /// The sheet of a snapshot as SVG, or why the report picture could not be drawn.
 pub fn sheet(snap: &Snapshot) -> Result<String, String> {
@@ -64,15 +66,19 @@ pub fn sheet(snap: &Snapshot) -> Result<String, String> {
         .map(|(_, l)| svg::text_width(&clip(l), FONT))
         .fold(0.0, f64::max);
     let top = frame_h.max(text_h) + GAP;
-    let (w, h) = ((text_x + text_w).max(pw), top + ph);
+    let (w, h) = (
+        (text_x + text_w).max(pw) + 2.0 * MARGIN,
+        top + ph + 2.0 * MARGIN,
+    );
 
     let mut out = String::with_capacity(picture.len() + 8192);
     let _ = write!(
         out,
-        "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{w}\" height=\"{h}\" viewBox=\"0 0 {w} {h}\" font-family=\"DejaVu Sans Mono, monospace\" font-size=\"{f}\">\n<rect width=\"100%\" height=\"100%\" fill=\"#ffffff\"/>\n",
+        "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{w}\" height=\"{h}\" viewBox=\"0 0 {w} {h}\" font-family=\"DejaVu Sans Mono, monospace\" font-size=\"{f}\">\n<rect width=\"100%\" height=\"100%\" fill=\"#ffffff\"/>\n<g transform=\"translate({m},{m})\">\n",
         w = svg::num(w),
         h = svg::num(h),
-        f = svg::num(FONT)
+        f = svg::num(FONT),
+        m = svg::num(MARGIN)
     );
     if let (Some(f), true) = (&snap.frame, frame_h > 0.0) {
         let (fw, fh) = (f.width as f64, f.height as f64);
@@ -114,7 +120,7 @@ pub fn sheet(snap: &Snapshot) -> Result<String, String> {
         &format!("<svg x=\"0\" y=\"{}\" ", svg::num(top)),
         1,
     ));
-    out.push_str("\n</svg>\n");
+    out.push_str("\n</g>\n</svg>\n");
     Ok(out)
 }
 
