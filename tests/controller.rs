@@ -147,6 +147,43 @@ async fn ping_status_and_a_module_that_runs() {
 }
 
 #[tokio::test]
+async fn run_module_events_tell_each_step_in_protocol_order() {
+    use teachcell::controller::RunEvent;
+    let sim = start_sim(Duration::from_secs(5)).await;
+    let c = client(&sim.addr.to_string(), 1);
+    let m = module("Teach_ev", [0.0, 0.0, -50.0]);
+    let mut seen: Vec<String> = Vec::new();
+    c.run_module_events(&m, |e| {
+        seen.push(match e {
+            RunEvent::Attempt(n) => format!("attempt {n}"),
+            RunEvent::Received { bytes, adler } => format!("received {bytes} {adler:08x}"),
+            RunEvent::Committed => "committed".into(),
+            RunEvent::Loaded => "loaded".into(),
+            RunEvent::Progress(_) => "progress".into(),
+        })
+    })
+    .await
+    .unwrap();
+    let mut adler = protocol::Adler::default();
+    adler.update(m.text.as_bytes());
+    let received = format!("received {} {:08x}", m.text.len(), adler.value());
+    assert_eq!(
+        seen[..4],
+        [
+            "attempt 1".to_string(),
+            received,
+            "committed".into(),
+            "loaded".into()
+        ],
+        "{seen:?}"
+    );
+    assert!(
+        seen.len() > 4 && seen[4..].iter().all(|e| e == "progress"),
+        "{seen:?}"
+    );
+}
+
+#[tokio::test]
 async fn out_of_reach_is_a_run_error_and_runs_once() {
     let sim = start_sim(Duration::from_secs(5)).await;
     let c = client(&sim.addr.to_string(), 3);
