@@ -10,6 +10,7 @@
 
 use std::net::SocketAddr;
 use std::path::PathBuf;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 
 use tokio::sync::watch;
@@ -40,6 +41,9 @@ pub struct Live {
 pub struct LiveHandle {
     tx: watch::Sender<LiveState>,
     controller: String,
+    /// Counts demonstrations: a module of an earlier one that ends late is not shown on
+    /// the view of a new one.
+    generation: Arc<AtomicU64>,
 }
 
 /// Binds `127.0.0.1:port` and starts the renderer (which also writes `state_dir/live.svg`
@@ -73,7 +77,11 @@ pub async fn start(
     });
     info!("live view on http://{addr}/");
     Some(Live {
-        handle: LiveHandle { tx, controller },
+        handle: LiveHandle {
+            tx,
+            controller,
+            generation: Arc::new(AtomicU64::new(0)),
+        },
         revision: u64::MAX,
         demo: String::new(),
         frame: None,
@@ -106,7 +114,12 @@ impl Live {
                 self.refined = (!st.parts().is_empty()).then(|| st.refined());
             }
             let result = self.refined.clone();
-            let new_demo = st.demo != self.demo;
+            // The first update is no new demonstration: a module resent at the start has
+            // already begun to report.
+            let new_demo = !self.demo.is_empty() && st.demo != self.demo;
+            if new_demo {
+                self.handle.generation.fetch_add(1, Ordering::SeqCst);
+            }
             self.demo = st.demo.clone();
             (result, new_demo)
         });
@@ -196,7 +209,11 @@ impl LiveHandle {
         let steps = step_of_line(&program.text);
         let tx = self.tx.clone();
         let entry = program.entry.clone();
+        let (generation, sent_in) = (self.generation.clone(), self.generation());
         Box::new(move |e: RunEvent<'_>| {
+            if generation.load(Ordering::SeqCst) != sent_in {
+                return;
+            }
             let line = match e {
                 RunEvent::Attempt(1) => return,
                 RunEvent::Attempt(n) => format!("attempt {n}"),
@@ -224,8 +241,17 @@ impl LiveHandle {
         })
     }
 
-    /// How the module's run ended, as the sender saw it.
-    pub fn executed(&self, result: &Result<String, ExecError>) {
+    /// The demonstration count now, to hand to `executed`.
+    pub fn generation(&self) -> u64 {
+        self.generation.load(Ordering::SeqCst)
+    }
+
+    /// How the module's run ended, as the sender saw it; `generation` is the one it was
+    /// sent in (nothing is shown when the operator has moved on since).
+    pub fn executed(&self, generation: u64, result: &Result<String, ExecError>) {
+        if generation != self.generation() {
+            return;
+        }
         let line = match result {
             Ok(report) => match serde_json::from_str::<serde_json::Value>(report) {
                 Ok(r) if r["format"] == "teachcell.sim-report/1" => format!(

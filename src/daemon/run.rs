@@ -252,6 +252,10 @@ pub async fn run(config_path: &Path) -> Result<(), DaemonError> {
         }
         None => None,
     };
+    // The resumed station on view before anything else happens.
+    if let Some(l) = live.as_mut() {
+        l.update(&station, status_line(&station));
+    }
 
     let hooks = std::env::var("TEACHCELL_TEST_HOOKS").is_ok_and(|v| v == "1");
     let ping_every = notifier
@@ -632,14 +636,14 @@ fn start_execution(st: &mut Station, ctx: &mut Ctx, program: Program) -> Result<
     let tx = ctx.exec_tx.clone();
     let demo = st.demo.clone();
     let live = ctx.live.clone();
-    let events: ExecEvents = match &live {
-        Some(l) => l.sending(&program),
-        None => Box::new(|_| {}),
+    let (events, generation): (ExecEvents, u64) = match &live {
+        Some(l) => (l.sending(&program), l.generation()),
+        None => (Box::new(|_| {}), 0),
     };
     tokio::spawn(async move {
         let result = programmer.execute(program, events).await;
         if let Some(l) = &live {
-            l.executed(&result);
+            l.executed(generation, &result);
         }
         let _ = tx.send(Executed { demo, result }).await;
     });
