@@ -510,7 +510,7 @@ fn daemon_config(dir: &Path, live_port: u16, controller_port: u16) -> String {
     format!(
         "{cell}\n[daemon]\ncatalog = {:?}\nstate_dir = {:?}\ndemo_name = \"v\"\nlive_port = {live_port}\n\
          [[daemon.fixed]]\nid = \"plate\"\ntype = \"baseplate\"\npose = {{ t = [0, 0, 0], q = [1, 0, 0, 0] }}\n\
-         [controller]\naddress = \"127.0.0.1:{controller_port}\"\nconnect_timeout_s = 1\nretry_initial_s = 0.2\nretry_max_s = 0.4\n",
+         [controller]\naddress = \"127.0.0.1:{controller_port}\"\nconnect_timeout_s = 1\nretry_initial_s = 600\nretry_max_s = 600\n",
         root.join("config/parts.toml").display().to_string(),
         dir.join("state").display().to_string(),
     )
@@ -610,7 +610,9 @@ fn the_daemons_view_follows_a_module_across_retries_a_restart_and_a_reset() {
         .join(format!("target/live-test/daemon-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
-    // Nothing listens on the controller's port: every send fails before anything runs.
+    // Nothing listens on the controller's port: every send fails before anything runs, and
+    // the next try is minutes away, so the module is known not to have run when the daemon
+    // is killed (not being sent at that moment).
     let (port, controller) = (free_port(), free_port());
     std::fs::write(dir.join("cell.toml"), daemon_config(&dir, port, controller)).unwrap();
     let daemon = Daemon::start(&dir);
@@ -631,12 +633,13 @@ fn the_daemons_view_follows_a_module_across_retries_a_restart_and_a_reset() {
     }
     let r = ctl(&dir, serde_json::json!({"cmd": "finish"}));
     assert_eq!(r["ok"], true, "{r}");
-    let view = view_until(port, "a retry after a failed send", |v| {
+    let view = view_until(port, "the failed send", |v| {
         lines(v, "progress")
             .iter()
-            .filter(|l| l.starts_with("sending "))
-            .count()
-            >= 2
+            .any(|l| l.starts_with("not delivered, nothing ran"))
+            && v["status"]
+                .as_str()
+                .is_some_and(|s| s.contains("not delivered; sent again after a pause"))
     });
     let plan = lines(&view, "plan");
     assert_eq!(plan.len(), n, "{plan:?}");
