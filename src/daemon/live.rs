@@ -107,6 +107,7 @@ impl Live {
         if st.revision == self.revision && frame.is_none() {
             return;
         }
+        // Worked out before the channel is locked: the verdicts parse the sim's report.
         let changed = (st.revision != self.revision).then(|| {
             self.revision = st.revision;
             if st.counters.solves != self.refined_at {
@@ -121,23 +122,32 @@ impl Live {
                 self.handle.generation.fetch_add(1, Ordering::SeqCst);
             }
             self.demo = st.demo.clone();
-            (result, new_demo)
-        });
-        let module = st.pending_program.as_ref().map(|p| {
-            let how = match p.state {
-                SendState::NotSent => "written, not sent yet",
-                SendState::Retry => "not delivered; sent again after a pause",
-                SendState::Uncertain => "being sent (or the daemon stopped while it was)",
-                SendState::Failed => "failed on the controller; `ctl finish` sends it again",
+            let status = match (&st.pending_program, &st.last_execution) {
+                (Some(p), _) => {
+                    let how = match p.state {
+                        SendState::NotSent => "written, not sent yet",
+                        SendState::Retry => "not delivered; sent again after a pause",
+                        SendState::Uncertain => "being sent (or the daemon stopped while it was)",
+                        SendState::Failed => {
+                            "failed on the controller; `ctl finish` sends it again"
+                        }
+                    };
+                    format!("{status}; module {}: {how}", p.module)
+                }
+                (None, Some((true, _))) => format!("{status}; the module ran through"),
+                _ => status,
             };
-            format!("module {}: {how}", p.module)
+            let verdicts = match (&st.last_execution, &result) {
+                (Some((true, report)), Some(r)) => live::verdicts(r, report).unwrap_or_default(),
+                _ => Vec::new(),
+            };
+            (result, new_demo, status, verdicts)
         });
-        let execution = st.last_execution.clone();
         self.handle.tx.send_modify(|s| {
             if let Some(f) = frame {
                 s.frame = Some(f);
             }
-            let Some((result, new_demo)) = changed else {
+            let Some((result, new_demo, status, verdicts)) = changed else {
                 return;
             };
             if new_demo {
@@ -145,17 +155,9 @@ impl Live {
                 s.plan = None;
                 s.plan_error = None;
                 s.progress.clear();
-                s.verdicts.clear();
             }
-            s.status = match (&module, &execution) {
-                (Some(m), _) => format!("{status}; {m}"),
-                (None, Some((true, _))) => format!("{status}; the module ran through"),
-                _ => status,
-            };
-            s.verdicts = match (&execution, &result) {
-                (Some((true, report)), Some(r)) => live::verdicts(r, report).unwrap_or_default(),
-                _ => Vec::new(),
-            };
+            s.status = status;
+            s.verdicts = verdicts;
             s.result = result;
         });
     }
