@@ -695,6 +695,18 @@ fn the_daemons_live_view_in_chromium_follows_camera_plan_and_controller() {
     on_part(&aoc_before, n_parts - 2);
     let note = page.eval("document.getElementById('frame-note').textContent");
     assert!(note.as_str().unwrap().contains("area of change"), "{note}");
+    // While the demonstration goes on, the parts so far are planned as a preview.
+    let preview = |page: &mut Cdp, n: usize| {
+        let steps = page
+            .eval("document.querySelectorAll('#plan li').length")
+            .as_u64();
+        let note = page.eval("document.getElementById('plan-note').textContent");
+        (steps == Some(n as u64) && note.as_str().is_some_and(|t| t.contains("preview")))
+            .then_some(())
+    };
+    wait_for("a preview plan of the first parts", || {
+        preview(&mut page, n_parts - 1)
+    });
     page.eval("window.teachcellMarker = 'same page'");
 
     // The last part: the same page shows it, and the frame and AOC it was seen in.
@@ -709,6 +721,7 @@ fn the_daemons_live_view_in_chromium_follows_camera_plan_and_controller() {
         (pts != aoc_before).then_some(pts)
     });
     on_part(&aoc_points(&mut page), n_parts - 1);
+    wait_for("the preview of every part", || preview(&mut page, n_parts));
     assert_eq!(
         page.eval("window.teachcellMarker").as_str(),
         Some("same page"),
@@ -736,6 +749,12 @@ fn the_daemons_live_view_in_chromium_follows_camera_plan_and_controller() {
     };
     let plan = text(&mut page, "#plan li");
     assert_eq!(plan.len(), ids.len(), "{plan:?}");
+    assert_eq!(
+        page.eval("document.getElementById('plan-note').textContent")
+            .as_str(),
+        Some(""),
+        "the plan sent is no preview"
+    );
     for id in &ids {
         let of_part: Vec<_> = plan
             .iter()

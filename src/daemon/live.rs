@@ -16,8 +16,8 @@ use std::sync::Arc;
 use tokio::sync::watch;
 use tracing::{error, info, warn};
 
-use super::run::{ExecError, ExecEvents, Program};
-use super::station::{SendState, Station};
+use super::run::{ExecError, ExecEvents, Program, Programmer};
+use super::station::{Phase, SendState, Station};
 use crate::catalog::Catalog;
 use crate::controller::RunEvent;
 use crate::report::live::{self, Frame, LiveState};
@@ -34,6 +34,7 @@ pub struct Live {
     /// with a solve, so the program's steps after finish cost no refinement.
     refined_at: u64,
     refined: Option<crate::scene::InferenceResult>,
+    catalog: Arc<Catalog>,
 }
 
 /// A cheap clone of the live view's sender, for the finish and the module's sender task.
@@ -44,6 +45,8 @@ pub struct LiveHandle {
     /// Counts demonstrations: a module of an earlier one that ends late is not shown on
     /// the view of a new one.
     generation: Arc<AtomicU64>,
+    /// Counts plans asked for; a preview shows only if no plan was asked for after it.
+    plans: Arc<AtomicU64>,
 }
 
 /// Binds `127.0.0.1:port` and starts the renderer (which also writes `state_dir/live.svg`
@@ -69,7 +72,7 @@ pub async fn start(
             warn!("live picture in {}: {e}", state_dir.display());
         }
     });
-    let snaps = live::spawn_renderer(catalog, rx, Some(write));
+    let snaps = live::spawn_renderer(catalog.clone(), rx, Some(write));
     tokio::spawn(async move {
         if let Err(e) = live::serve_snapshots(listener, snaps).await {
             error!("live view: {e}");
@@ -81,12 +84,14 @@ pub async fn start(
             tx,
             controller,
             generation: Arc::new(AtomicU64::new(0)),
+            plans: Arc::new(AtomicU64::new(0)),
         },
         revision: u64::MAX,
         demo: String::new(),
         frame: None,
         refined_at: u64::MAX,
         refined: None,
+        catalog,
     })
 }
 
@@ -102,7 +107,14 @@ impl Live {
 
     /// After each event of the main loop: the station's state when it changed (its result
     /// refined, the module's state, the verdicts), and a new frame; one update for both.
-    pub fn update(&mut self, st: &Station, status: String) {
+    /// While the demonstration goes on, each change of the graph also has `programmer` plan
+    /// the parts so far in the background, as a preview.
+    pub fn update(
+        &mut self,
+        st: &Station,
+        status: String,
+        programmer: Option<&Arc<dyn Programmer>>,
+    ) {
         let frame = self.frame.take();
         if st.revision == self.revision && frame.is_none() {
             return;
@@ -113,6 +125,9 @@ impl Live {
             if st.counters.solves != self.refined_at {
                 self.refined_at = st.counters.solves;
                 self.refined = (!st.parts().is_empty()).then(|| st.refined());
+                if let (Phase::Recording, Some(p)) = (st.phase, programmer) {
+                    self.preview(p.clone(), self.refined.clone(), st.demo.clone());
+                }
             }
             let result = self.refined.clone();
             // The first update is no new demonstration: a module resent at the start has
@@ -154,6 +169,7 @@ impl Live {
                 // A new demonstration: what was planned and sent belongs to the old one.
                 s.plan = None;
                 s.plan_error = None;
+                s.plan_preview = false;
                 s.progress.clear();
             }
             s.status = status;
@@ -163,10 +179,53 @@ impl Live {
     }
 }
 
+impl Live {
+    /// Plans `result` on a blocking thread and shows it as a preview, unless another plan
+    /// was asked for meanwhile (a newer preview, or the finish's own). Planning is 10–40 ms
+    /// (docs/results.md), so it stays off the main loop. No parts: no preview.
+    fn preview(
+        &self,
+        programmer: Arc<dyn Programmer>,
+        result: Option<crate::scene::InferenceResult>,
+        demo: String,
+    ) {
+        let plans = self.handle.plans.clone();
+        let seq = plans.fetch_add(1, Ordering::SeqCst) + 1;
+        let tx = self.handle.tx.clone();
+        let Some(result) = result else {
+            tx.send_modify(|s| {
+                if s.plan_preview {
+                    (s.plan, s.plan_error, s.plan_preview) = (None, None, false);
+                }
+            });
+            return;
+        };
+        let catalog = self.catalog.clone();
+        tokio::task::spawn_blocking(move || {
+            let planned = programmer.program(&result, &catalog, &demo);
+            tx.send_if_modified(|s| {
+                // Checked under the channel's lock, where `planned` counts too: no race.
+                if plans.load(Ordering::SeqCst) != seq {
+                    return false;
+                }
+                match planned {
+                    Ok(p) => (s.plan, s.plan_error) = (p.steps, None),
+                    Err(e) => (s.plan, s.plan_error) = (None, Some(e)),
+                }
+                s.plan_preview = true;
+                true
+            });
+        });
+    }
+}
+
 impl LiveHandle {
     /// The plan made at finish, in words; or why there is none.
     pub fn planned(&self, plan: Result<&Program, &str>) {
         self.tx.send_modify(|s| {
+            // No preview still being made may replace this.
+            self.plans.fetch_add(1, Ordering::SeqCst);
+            s.plan_preview = false;
             s.progress.clear();
             s.verdicts.clear();
             match plan {

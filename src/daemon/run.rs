@@ -254,7 +254,7 @@ pub async fn run(config_path: &Path) -> Result<(), DaemonError> {
     };
     // The resumed station on view before anything else happens.
     if let Some(l) = live.as_mut() {
-        l.update(&station, status_line(&station));
+        l.update(&station, status_line(&station), Some(&loaded.programmer));
     }
 
     let hooks = std::env::var("TEACHCELL_TEST_HOOKS").is_ok_and(|v| v == "1");
@@ -395,7 +395,7 @@ pub async fn run(config_path: &Path) -> Result<(), DaemonError> {
         }
         notifier.status(&status_line(&station));
         if let Some(l) = live.as_mut() {
-            l.update(&station, status_line(&station));
+            l.update(&station, status_line(&station), ctx.programmer.as_ref());
         }
     }
     notifier.stopping();

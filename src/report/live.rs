@@ -64,6 +64,9 @@ pub struct LiveState {
     pub plan: Option<Vec<String>>,
     /// Why there is no plan, when planning failed.
     pub plan_error: Option<String>,
+    /// The plan (or its error) is a preview of the parts so far, made while the
+    /// demonstration goes on; not what was sent.
+    pub plan_preview: bool,
     /// The controller's progress, oldest first.
     pub progress: Vec<String>,
     /// Per part, after a run the controller reported on.
@@ -90,6 +93,7 @@ pub struct Snapshot {
     pub frame_svg: Option<String>,
     pub plan: Option<Vec<String>>,
     pub plan_error: Option<String>,
+    pub plan_preview: bool,
     pub progress: Vec<String>,
     pub verdicts: Vec<Verdict>,
     /// Part ids of the current result, in order.
@@ -171,6 +175,7 @@ impl Snapshot {
             frame_svg,
             plan: state.plan.clone(),
             plan_error: state.plan_error.clone(),
+            plan_preview: state.plan_preview,
             progress: state.progress.clone(),
             verdicts: state.verdicts.clone(),
             parts: state
@@ -197,6 +202,7 @@ impl Snapshot {
             "frame_note": self.frame_note(),
             "plan": self.plan,
             "plan_error": self.plan_error,
+            "plan_preview": self.plan_preview,
             "progress": self.progress,
             "verdicts": self.verdicts.iter().map(|v| serde_json::json!({
                 "part": v.part, "ok": v.ok, "detail": v.detail,

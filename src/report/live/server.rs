@@ -329,6 +329,8 @@ fn page(snap: &Snapshot) -> String {
                 None => out.push_str("<div class=\"none\">no camera frame yet</div>"),
             },
             "STATUS" => out.push_str(&esc(&snap.status)),
+            "PLAN_NOTE" if snap.plan_preview => out.push_str("(preview of the parts so far)"),
+            "PLAN_NOTE" => {}
             "FRAME_NOTE" => out.push_str(&esc(snap.frame_note().unwrap_or_default())),
             "PLAN" => match (&snap.plan, &snap.plan_error) {
                 (None, Some(e)) => {

@@ -31,7 +31,14 @@ pub fn sheet(snap: &Snapshot) -> Result<String, String> {
     let (pw, ph) = size_of(picture).ok_or("the report picture has no width and height")?;
 
     let mut lines: Vec<(&str, String)> = vec![("h", snap.status.clone())];
-    lines.push(("h", "plan".into()));
+    lines.push((
+        "h",
+        if snap.plan_preview {
+            "plan (preview of the parts so far)".into()
+        } else {
+            "plan".into()
+        },
+    ));
     match (&snap.plan, &snap.plan_error) {
         (Some(steps), _) if !steps.is_empty() => {
             for (k, s) in steps.iter().enumerate() {
