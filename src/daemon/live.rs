@@ -1,7 +1,8 @@
 //! The daemon's side of the live view (`daemon.live_port`): it keeps one `LiveState` in a
 //! watch channel and changes it in place as things happen — the camera's latest settled
-//! frame with its area of change, the station's result after each change, the plan at
-//! finish, each step of a module's way to the controller and back, the verdict per part.
+//! frame with its area of change, the station's result after each change, a preview plan
+//! of the parts so far (its own thread), the plan at finish, each step of a module's way to
+//! the controller and back, the verdict per part.
 //! Rendering, the sheet in the state directory and serving happen off the main loop
 //! (`report::live::spawn_renderer`, which renders the newest state only, one at a time).
 //! The refinement of the current graph for the view still runs on the main loop (about
@@ -34,7 +35,7 @@ pub struct Live {
     /// with a solve, so the program's steps after finish cost no refinement.
     refined_at: u64,
     refined: Option<crate::scene::InferenceResult>,
-    catalog: Arc<Catalog>,
+    previews: std::sync::mpsc::Sender<PreviewJob>,
 }
 
 /// A cheap clone of the live view's sender, for the finish and the module's sender task.
@@ -72,7 +73,14 @@ pub async fn start(
             warn!("live picture in {}: {e}", state_dir.display());
         }
     });
-    let snaps = live::spawn_renderer(catalog.clone(), rx, Some(write));
+    let handle = LiveHandle {
+        tx,
+        controller,
+        generation: Arc::new(AtomicU64::new(0)),
+        plans: Arc::new(AtomicU64::new(0)),
+    };
+    let previews = spawn_previews(&handle, catalog.clone());
+    let snaps = live::spawn_renderer(catalog, rx, Some(write));
     tokio::spawn(async move {
         if let Err(e) = live::serve_snapshots(listener, snaps).await {
             error!("live view: {e}");
@@ -80,18 +88,13 @@ pub async fn start(
     });
     info!("live view on http://{addr}/");
     Some(Live {
-        handle: LiveHandle {
-            tx,
-            controller,
-            generation: Arc::new(AtomicU64::new(0)),
-            plans: Arc::new(AtomicU64::new(0)),
-        },
+        handle,
         revision: u64::MAX,
         demo: String::new(),
         frame: None,
         refined_at: u64::MAX,
         refined: None,
-        catalog,
+        previews,
     })
 }
 
@@ -180,43 +183,81 @@ impl Live {
 }
 
 impl Live {
-    /// Plans `result` on a blocking thread and shows it as a preview, unless another plan
-    /// was asked for meanwhile (a newer preview, or the finish's own). Planning is 10–40 ms
-    /// (docs/results.md), so it stays off the main loop. No parts: no preview.
+    /// Has the preview planner plan `result` and show it, unless another plan is asked for
+    /// meanwhile (a newer preview, or the finish's own). No parts: no preview.
     fn preview(
         &self,
         programmer: Arc<dyn Programmer>,
         result: Option<crate::scene::InferenceResult>,
         demo: String,
     ) {
-        let plans = self.handle.plans.clone();
-        let seq = plans.fetch_add(1, Ordering::SeqCst) + 1;
-        let tx = self.handle.tx.clone();
-        let Some(result) = result else {
-            tx.send_modify(|s| {
+        let seq = self.handle.plans.fetch_add(1, Ordering::SeqCst) + 1;
+        match result {
+            Some(result) => {
+                let _ = self.previews.send(PreviewJob {
+                    seq,
+                    programmer,
+                    result,
+                    demo,
+                });
+            }
+            None => self.handle.tx.send_modify(|s| {
                 if s.plan_preview {
                     (s.plan, s.plan_error, s.plan_preview) = (None, None, false);
                 }
-            });
-            return;
-        };
-        let catalog = self.catalog.clone();
-        tokio::task::spawn_blocking(move || {
-            let planned = programmer.program(&result, &catalog, &demo);
-            tx.send_if_modified(|s| {
-                // Checked under the channel's lock, where `planned` counts too: no race.
-                if plans.load(Ordering::SeqCst) != seq {
-                    return false;
-                }
-                match planned {
-                    Ok(p) => (s.plan, s.plan_error) = (p.steps, None),
-                    Err(e) => (s.plan, s.plan_error) = (None, Some(e)),
-                }
-                s.plan_preview = true;
-                true
-            });
-        });
+            }),
+        }
     }
+}
+
+/// One preview to plan: the parts so far, refined.
+struct PreviewJob {
+    /// The count of plans asked for when this one was.
+    seq: u64,
+    programmer: Arc<dyn Programmer>,
+    result: crate::scene::InferenceResult,
+    demo: String,
+}
+
+/// The preview planner: one thread, one plan at a time, always the newest asked for (the
+/// ones that queued up meanwhile are skipped). Planning is 10–40 ms (docs/results.md), so
+/// it stays off the main loop; it ends when the main loop's `Live` is dropped.
+fn spawn_previews(
+    handle: &LiveHandle,
+    catalog: Arc<Catalog>,
+) -> std::sync::mpsc::Sender<PreviewJob> {
+    let (jobs_tx, jobs) = std::sync::mpsc::channel::<PreviewJob>();
+    let (tx, plans) = (handle.tx.clone(), handle.plans.clone());
+    let started = std::thread::Builder::new()
+        .name("live-preview".into())
+        .spawn(move || {
+            while let Ok(mut job) = jobs.recv() {
+                while let Ok(newer) = jobs.try_recv() {
+                    job = newer;
+                }
+                if plans.load(Ordering::SeqCst) != job.seq {
+                    continue;
+                }
+                let planned = job.programmer.program(&job.result, &catalog, &job.demo);
+                tx.send_if_modified(|s| {
+                    // Checked under the channel's lock, where `planned` counts too.
+                    if plans.load(Ordering::SeqCst) != job.seq {
+                        return false;
+                    }
+                    match planned {
+                        Ok(p) => (s.plan, s.plan_error) = (p.steps, None),
+                        Err(e) => (s.plan, s.plan_error) = (None, Some(e)),
+                    }
+                    s.plan_preview = true;
+                    true
+                });
+            }
+        });
+    if let Err(e) = started {
+        // Without the thread the jobs go nowhere: the view lacks its preview, nothing else.
+        warn!("live view: no preview planner: {e}");
+    }
+    jobs_tx
 }
 
 impl LiveHandle {
