@@ -61,12 +61,13 @@ async fn routes_serve_the_state_and_events_announce_each_update() {
     let sc = scene(&cat, "t3_bolted_stick");
     let mut demo = Demo::new(&cat, &sc);
     let mut state = demo.step().unwrap();
-    state.frame = Some(Frame {
+    state.frame = Some(Arc::new(Frame {
         width: 4,
         height: 2,
         rgb: vec![200; 24],
         aoc: Some(vec![[0.0, 0.0], [3.0, 0.0], [3.0, 1.0]]),
-    });
+        note: "test card".into(),
+    }));
     let (tx, rx) = tokio::sync::watch::channel(state.clone());
     let listener = live::bind("127.0.0.1:0".parse().unwrap()).await.unwrap();
     let addr = listener.local_addr().unwrap();
@@ -230,12 +231,13 @@ fn picture_is_written_atomically_into_the_directory() {
 fn a_malformed_frame_is_reported_where_the_frame_would_be() {
     let cat = catalog();
     let state = LiveState {
-        frame: Some(Frame {
+        frame: Some(Arc::new(Frame {
             width: 10,
             height: 10,
             rgb: vec![0; 7],
             aoc: None,
-        }),
+            note: String::new(),
+        })),
         ..LiveState::default()
     };
     let snap = live::Snapshot::of(&cat, &state, 1);
@@ -313,4 +315,377 @@ fn serve_command_replays_a_task() {
     assert_eq!(parts, want, "all of t2's parts served");
     let svg = std::fs::read_to_string(dir.join(live::PICTURE_FILE)).unwrap();
     assert!(svg.contains("class=\"label\""));
+}
+
+#[test]
+fn the_plan_in_words_says_part_grasp_axis_and_why() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/rapid/two_parts.plan.json");
+    let plan =
+        teachcell::plan::parse_plan(&std::fs::read_to_string(&path).unwrap(), "plan").unwrap();
+    let steps = live::plan_steps(&plan);
+    assert_eq!(steps.len(), plan.steps.len());
+    // p_cube1_ins is at [30.25, -0.0001, 40.0004]: a y that rounds to zero prints as 0.0.
+    assert_eq!(
+        steps[0],
+        "cube1 (cube), grasp pinch_top: open the gripper, approach, grip, lift, over its place, \
+         insert along [0, 0, -1] to TCP (30.2, 0.0, 40.0) mm, release, retract — \
+         coplanar plate.top ~ cube1.bottom; colinear plate.hole_r5_c6 ~ cube1.hole_z"
+    );
+}
+
+/// A sim report (`teachcell.sim-report/1`) placing `parts` (type, pose, held).
+fn sim_report(parts: &[(&str, nalgebra::Isometry3<f64>, bool)]) -> String {
+    let parts: Vec<_> = parts
+        .iter()
+        .enumerate()
+        .map(|(i, (ty, pose, held))| {
+            serde_json::json!({
+                "id": format!("{ty}_{}", i + 1), "type": ty,
+                "pose": teachcell::plan::PoseRecord::from_pose(pose), "held": held,
+            })
+        })
+        .collect();
+    serde_json::json!({"format": "teachcell.sim-report/1", "time_s": 3.0, "parts": parts,
+        "trajectory": [], "messages": []})
+    .to_string()
+}
+
+#[test]
+fn verdicts_judge_each_part_against_its_refined_pose() {
+    let cat = catalog();
+    let mut demo = Demo::new(&cat, &scene(&cat, "t2_cube_tower"));
+    while demo.step().is_some() {}
+    let result = demo.state().result.unwrap();
+    let free: Vec<_> = result.parts.iter().filter(|p| !p.fixed).collect();
+    assert!(free.len() >= 2);
+    let at = |k: usize| free[k].world_from_part;
+    let ty = |k: usize| free[k].type_name.as_str();
+
+    // Every part where the result has it, in another order than the result's.
+    let mut all: Vec<_> = (0..free.len()).map(|k| (ty(k), at(k), false)).collect();
+    all.reverse();
+    let v = live::verdicts(&result, &sim_report(&all)).unwrap();
+    assert_eq!(v.len(), free.len());
+    for (v, p) in v.iter().zip(&free) {
+        assert_eq!(v.part, p.id);
+        assert!(v.ok, "{v:?}");
+    }
+
+    // One 1 mm off, one still held, the rest never placed.
+    let off = nalgebra::Translation3::new(1.0, 0.0, 0.0) * at(0);
+    let v = live::verdicts(
+        &result,
+        &sim_report(&[(ty(0), off, false), (ty(1), at(1), true)]),
+    )
+    .unwrap();
+    assert!(!v[0].ok && v[0].detail.starts_with("OFF: 1.00 mm"), "{v:?}");
+    assert!(!v[1].ok && v[1].detail.contains("gripper"), "{v:?}");
+    for v in &v[2..] {
+        assert!(!v.ok && v.detail.starts_with("not placed"), "{v:?}");
+    }
+    // A part of a type the demonstration has none of is named as such.
+    let v = live::verdicts(&result, &sim_report(&[("screw", at(0), false)])).unwrap();
+    assert!(v.last().unwrap().detail.contains("no place for"), "{v:?}");
+    // A real controller's "done" is no report: no verdicts, not an error.
+    assert!(live::verdicts(&result, "done").is_none());
+    assert!(live::verdicts(&result, r#"{"format":"other"}"#).is_none());
+}
+
+#[test]
+fn the_sheet_shows_what_the_page_shows() {
+    let cat = catalog();
+    let mut demo = Demo::new(&cat, &scene(&cat, "t3_bolted_stick"));
+    let mut state = demo.step().unwrap();
+    state.status = "t_1 finished: 1 parts".into();
+    state.frame = Some(Arc::new(Frame {
+        width: 8,
+        height: 6,
+        rgb: vec![90; 8 * 6 * 3],
+        aoc: Some(vec![[1.0, 1.0], [6.0, 1.0], [6.0, 5.0]]),
+        note: "cube (p 0.99); area of change 20 px".into(),
+    }));
+    state.plan = Some(vec!["cube1 (cube), grasp pinch_top: approach".into()]);
+    state.progress = vec!["committed: the controller loads it".into()];
+    state.verdicts = vec![live::Verdict {
+        part: "cube1".into(),
+        ok: true,
+        detail: "placed".into(),
+    }];
+    let last = state
+        .result
+        .as_ref()
+        .unwrap()
+        .parts
+        .last()
+        .unwrap()
+        .id
+        .clone();
+    let snap = live::Snapshot::of(&cat, &state, 3);
+    let sheet = live::sheet(&snap).unwrap();
+    for want in [
+        "t_1 finished: 1 parts",
+        "cube (p 0.99); area of change 20 px",
+        "1. cube1 (cube), grasp pinch_top: approach",
+        "committed: the controller loads it",
+        "class=\"verdict ok\"",
+        "href=\"live-frame.png\"",
+        "class=\"aoc\"",
+    ] {
+        assert!(sheet.contains(want), "{want:?} not on the sheet");
+    }
+    assert!(
+        sheet.contains(&format!("data-part=\"{last}\"")),
+        "the parts' picture"
+    );
+    // It is one well-formed SVG (resvg parses it, nested picture included).
+    resvg::usvg::Tree::from_str(&sheet, &resvg::usvg::Options::default()).unwrap();
+
+    // The frame is written beside the sheet only when asked (the daemon: when it is new).
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("target/live-test/sheet");
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    live::write_snapshot(&dir, &snap, false).unwrap();
+    assert!(!dir.join(live::FRAME_FILE).exists());
+    live::write_snapshot(&dir, &snap, true).unwrap();
+    let png = std::fs::read(dir.join(live::FRAME_FILE)).unwrap();
+    let px = resvg::tiny_skia::Pixmap::decode_png(&png).unwrap();
+    assert_eq!((px.width(), px.height()), (8, 6));
+
+    // The next snapshot with the same frame shares its PNG rather than encoding it again.
+    let again = live::Snapshot::next(&cat, &state, 4, Some(&snap));
+    assert!(Arc::ptr_eq(
+        again.frame_png.as_ref().unwrap(),
+        snap.frame_png.as_ref().unwrap()
+    ));
+    assert_eq!(again.frame_version, 3);
+}
+
+#[tokio::test]
+async fn the_renderer_renders_the_newest_state_and_never_an_older_one_after_it() {
+    let cat = Arc::new(catalog());
+    let mut demo = Demo::new(&cat, &scene(&cat, "t7_real_task"));
+    let (tx, rx) = tokio::sync::watch::channel(LiveState::default());
+    let seen = Arc::new(std::sync::Mutex::new(Vec::new()));
+    let log = seen.clone();
+    let mut snaps = live::spawn_renderer(
+        cat.clone(),
+        rx,
+        Some(Box::new(move |snap, _| {
+            log.lock().unwrap().push((snap.version, snap.parts.len()))
+        })),
+    );
+    let mut last = 0;
+    while let Some(s) = demo.step() {
+        last = s.result.as_ref().unwrap().parts.len();
+        tx.send(s).unwrap();
+        // Some states go while one renders, some wait: both orders happen.
+        tokio::task::yield_now().await;
+    }
+    tokio::time::timeout(WAIT, async {
+        while snaps.borrow_and_update().parts.len() != last {
+            snaps.changed().await.unwrap();
+        }
+    })
+    .await
+    .expect("the last state is rendered");
+    let seen = seen.lock().unwrap().clone();
+    assert!(
+        seen.windows(2).all(|w| w[0].0 < w[1].0 && w[0].1 <= w[1].1),
+        "rendered out of order: {seen:?}"
+    );
+    assert_eq!(seen.last().unwrap().1, last);
+}
+
+/// The daemon with its live view on, no camera, its controller at `controller_port`.
+fn daemon_config(dir: &Path, live_port: u16, controller_port: u16) -> String {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let cell = std::fs::read_to_string(root.join("config/cell.toml")).unwrap();
+    let cell = cell.split("# ---- The daemon").next().unwrap().replace(
+        "urdf = \"../robots/irb120_3_58.urdf\"",
+        &format!(
+            "urdf = {:?}",
+            root.join("robots/irb120_3_58.urdf").display().to_string()
+        ),
+    );
+    format!(
+        "{cell}\n[daemon]\ncatalog = {:?}\nstate_dir = {:?}\ndemo_name = \"v\"\nlive_port = {live_port}\n\
+         [[daemon.fixed]]\nid = \"plate\"\ntype = \"baseplate\"\npose = {{ t = [0, 0, 0], q = [1, 0, 0, 0] }}\n\
+         [controller]\naddress = \"127.0.0.1:{controller_port}\"\nconnect_timeout_s = 1\nretry_initial_s = 600\nretry_max_s = 600\n",
+        root.join("config/parts.toml").display().to_string(),
+        dir.join("state").display().to_string(),
+    )
+}
+
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+/// `teachcell run`, killed when dropped.
+struct Daemon(std::process::Child);
+
+impl Daemon {
+    fn start(dir: &Path) -> Daemon {
+        let child = std::process::Command::new(env!("CARGO_BIN_EXE_teachcell"))
+            .args(["run", "--config"])
+            .arg(dir.join("cell.toml"))
+            .env_remove("STATE_DIRECTORY")
+            .env_remove("RUNTIME_DIRECTORY")
+            .env_remove("NOTIFY_SOCKET")
+            .env_remove("WATCHDOG_USEC")
+            .stdin(std::process::Stdio::null())
+            .stdout(std::process::Stdio::null())
+            .stderr(std::fs::File::create(dir.join("daemon.log")).unwrap())
+            .spawn()
+            .unwrap();
+        Daemon(child)
+    }
+}
+
+impl Drop for Daemon {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+/// Polls `/view.json` on `port` until `cond` holds (bounded), and returns that view.
+fn view_until(
+    port: u16,
+    what: &str,
+    cond: impl Fn(&serde_json::Value) -> bool,
+) -> serde_json::Value {
+    use std::io::{Read, Write};
+    let start = std::time::Instant::now();
+    loop {
+        let view = std::net::TcpStream::connect(("127.0.0.1", port))
+            .ok()
+            .and_then(|mut s| {
+                s.write_all(b"GET /view.json HTTP/1.1\r\n\r\n").ok()?;
+                let mut reply = String::new();
+                s.read_to_string(&mut reply).ok()?;
+                serde_json::from_str::<serde_json::Value>(reply.split_once("\r\n\r\n")?.1).ok()
+            });
+        if let Some(v) = view.filter(|v| cond(v)) {
+            return v;
+        }
+        assert!(start.elapsed() < WAIT, "timed out waiting for {what}");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+fn ctl(dir: &Path, req: serde_json::Value) -> serde_json::Value {
+    use std::io::{BufRead, Write};
+    let sock = dir.join("state/ctl.sock");
+    let start = std::time::Instant::now();
+    let mut s = loop {
+        match std::os::unix::net::UnixStream::connect(&sock) {
+            Ok(s) => break s,
+            Err(_) if start.elapsed() < WAIT => std::thread::sleep(Duration::from_millis(10)),
+            Err(e) => panic!("{}: {e}", sock.display()),
+        }
+    };
+    let mut line = serde_json::to_vec(&req).unwrap();
+    line.push(b'\n');
+    s.write_all(&line).unwrap();
+    let mut resp = String::new();
+    std::io::BufReader::new(s).read_line(&mut resp).unwrap();
+    serde_json::from_str(&resp).unwrap()
+}
+
+fn lines(v: &serde_json::Value, key: &str) -> Vec<String> {
+    v[key]
+        .as_array()
+        .map(|a| a.iter().map(|l| l.as_str().unwrap().to_string()).collect())
+        .unwrap_or_default()
+}
+
+/// The daemon's view of a module that cannot be delivered, across a restart and a reset.
+#[test]
+fn the_daemons_view_follows_a_module_across_retries_a_restart_and_a_reset() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join(format!("target/live-test/daemon-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    // Nothing listens on the controller's port: every send fails before anything runs, and
+    // the next try is minutes away, so the module is known not to have run when the daemon
+    // is killed (not being sent at that moment).
+    let (port, controller) = (free_port(), free_port());
+    std::fs::write(dir.join("cell.toml"), daemon_config(&dir, port, controller)).unwrap();
+    let daemon = Daemon::start(&dir);
+    let cat = catalog();
+    // The task and noise tests/daemon.rs plans and runs.
+    let sc = observe(&paper_tasks(&cat).unwrap()[3].scene, 1.0, 1.0, 5);
+    let n = sc.parts.iter().filter(|p| !p.fixed).count();
+    for p in sc.parts.iter().filter(|p| !p.fixed) {
+        let r = ctl(
+            &dir,
+            serde_json::json!({"cmd": "add", "part": {
+                "id": p.id, "type": p.type_name,
+                "observed": teachcell::plan::PoseRecord::from_pose(&p.world_from_part),
+                "sigma_t": 1.0, "sigma_r": 1.0,
+            }}),
+        );
+        assert_eq!(r["ok"], true, "{r}");
+    }
+    let r = ctl(&dir, serde_json::json!({"cmd": "finish"}));
+    assert_eq!(r["ok"], true, "{r}");
+    let view = view_until(port, "the failed send", |v| {
+        lines(v, "progress")
+            .iter()
+            .any(|l| l.starts_with("not delivered, nothing ran"))
+            && v["status"]
+                .as_str()
+                .is_some_and(|s| s.contains("not delivered; sent again after a pause"))
+    });
+    let plan = lines(&view, "plan");
+    assert_eq!(plan.len(), n, "{plan:?}");
+    assert!(!plan[0].contains("read back"), "{plan:?}");
+    let progress = lines(&view, "progress");
+    assert!(
+        progress
+            .iter()
+            .any(|l| l.starts_with("not delivered, nothing ran")),
+        "{progress:?}"
+    );
+    assert!(view["verdicts"].as_array().unwrap().is_empty());
+    drop(daemon);
+
+    // After a restart the pending module goes out again at once, and its plan is read back.
+    let daemon = Daemon::start(&dir);
+    let view = view_until(port, "the resend at the start", |v| {
+        lines(v, "progress")
+            .iter()
+            .any(|l| l.starts_with("sending "))
+            && v["plan"].is_array()
+    });
+    let plan = lines(&view, "plan");
+    assert_eq!(plan.len(), n, "{plan:?}");
+    assert!(
+        plan.iter()
+            .all(|l| l.contains("insert along [") && l.ends_with("(read back from the module)")),
+        "{plan:?}"
+    );
+    assert!(
+        view["status"].as_str().unwrap().contains("module Teach_v_"),
+        "{}",
+        view["status"]
+    );
+
+    // A new demonstration starts with an empty plan and progress.
+    assert_eq!(ctl(&dir, serde_json::json!({"cmd": "reset"}))["ok"], true);
+    let view = view_until(port, "the view of the new demonstration", |v| {
+        v["parts"].as_array().is_some_and(|p| p.is_empty())
+    });
+    assert!(
+        view["plan"].is_null() && lines(&view, "progress").is_empty(),
+        "{} {}",
+        view["plan"],
+        view["progress"]
+    );
+    drop(daemon);
+    let _ = std::fs::remove_dir_all(&dir);
 }

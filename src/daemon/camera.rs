@@ -10,7 +10,9 @@
 //! table as journalled: a part placed just before the crash is then seen, not swallowed
 //! into a fresh reference. The event goes out first and the file is written after it; a
 //! journalled tag whose file is missing only means starting without a reference, as
-//! before.
+//! before. When the live view is on, each part (known or not) comes with the settled frame
+//! that showed it and its area of change outlined, copied out of the front end once per
+//! observation.
 
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -25,20 +27,23 @@ use crate::catalog::Catalog;
 use crate::frames::{CameraModel, FrameCounters, FrameSubscriber};
 use crate::geometry::Pose;
 use crate::plan::PoseRecord;
+use crate::report::live::Frame;
 use crate::scene::ScenePart;
 use crate::vision::classify::Classifier;
 use crate::vision::reference::Reference;
 use crate::vision::report::surface_heights;
-use crate::vision::{FrontEnd, VisionConfig};
+use crate::vision::{FrontEnd, Observation, VisionConfig};
 
 pub enum CameraEvent {
-    /// A part seen added; `ObservedPart::reference` names the reference image taken then.
-    Part(ObservedPart),
+    /// A part seen added (`ObservedPart::reference` names the reference image taken then),
+    /// and the view of it for the live view (when that is on).
+    Part(ObservedPart, Option<Arc<Frame>>),
     /// The front end took its first reference since it started, with no part added.
     Reference(String),
     /// Something was added that the classifier does not know; it does not enter the scene.
     Unknown {
         area_px: usize,
+        view: Option<Arc<Frame>>,
     },
     Counters(FrameCounters),
     Failed(String),
@@ -60,6 +65,8 @@ pub struct CameraSetup {
     pub table_z: f64,
     /// Where reference images are kept (`<state_dir>/vision`).
     pub reference_dir: PathBuf,
+    /// Copy out the settled frame of each observation for the live view.
+    pub views: bool,
 }
 
 /// The file of the reference image tagged `tag`.
@@ -162,7 +169,9 @@ pub fn spawn(
                 let mut found = Vec::new();
                 let drained = sub.wait_and_drain(Duration::from_millis(5), |view| {
                     if let Some(obs) = fe.feed(view) {
-                        found.push(obs);
+                        // Taken at once: a later settle in the same drain replaces them.
+                        let seen = setup.views.then(|| view_of(&fe, &obs, &setup.catalog));
+                        found.push((obs, seen.flatten()));
                     }
                 });
                 if let Err(e) = drained {
@@ -181,22 +190,26 @@ pub fn spawn(
                     }
                     keep = Some(tag);
                 }
-                for obs in found {
+                for (obs, view) in found {
                     let ev = match (obs.type_index, obs.world_from_part) {
                         (Some(t), Some(pose)) => {
                             let tag = tags.next();
                             keep = Some(tag.clone());
-                            CameraEvent::Part(ObservedPart {
-                                id: String::new(),
-                                type_name: setup.catalog.types[t].name.clone(),
-                                observed: PoseRecord::from_pose(&pose),
-                                sigma_t: obs.sigma_t,
-                                sigma_r: obs.sigma_r_deg,
-                                reference: Some(tag),
-                            })
+                            CameraEvent::Part(
+                                ObservedPart {
+                                    id: String::new(),
+                                    type_name: setup.catalog.types[t].name.clone(),
+                                    observed: PoseRecord::from_pose(&pose),
+                                    sigma_t: obs.sigma_t,
+                                    sigma_r: obs.sigma_r_deg,
+                                    reference: Some(tag),
+                                },
+                                view,
+                            )
                         }
                         _ => CameraEvent::Unknown {
                             area_px: obs.area_px,
+                            view,
                         },
                     };
                     if tx.blocking_send(ev).is_err() {
@@ -222,6 +235,34 @@ pub fn spawn(
             }
         })
         .expect("the camera thread starts")
+}
+
+/// The settled frame that showed `obs`, its area of change outlined, and a line on what the
+/// front end made of it.
+fn view_of(fe: &FrontEnd, obs: &Observation, catalog: &Catalog) -> Option<Arc<Frame>> {
+    let (width, height) = fe.image_size();
+    let rgb = fe.settled_rgb8()?;
+    let outline = fe.last_aoc_outline();
+    let what = match (obs.type_index, obs.world_from_part) {
+        (Some(t), Some(_)) => format!(
+            "{} (p {:.2})",
+            catalog.types[t].name, obs.recognition.probability
+        ),
+        (Some(t), None) => format!("{} without a pose: not added", catalog.types[t].name),
+        _ => "a part the classifier does not know: not added".to_string(),
+    };
+    Some(Arc::new(Frame {
+        width,
+        height,
+        rgb,
+        aoc: (outline.len() >= 3).then_some(outline),
+        note: format!(
+            "{what}; area of change {} px, top at {:.1} mm{}",
+            obs.area_px,
+            obs.h_top,
+            if obs.used_depth { " (depth)" } else { "" }
+        ),
+    }))
 }
 
 /// Tags for reference images: nanoseconds of the wall clock, made strictly increasing
