@@ -6,7 +6,7 @@ use std::path::Path;
 use teachcell::camsim::Scenario;
 use teachcell::catalog::parse_catalog;
 use teachcell::vision::classify::Classifier;
-use teachcell::vision::report::run_scenario;
+use teachcell::vision::report::{run_scenario, ScenarioReport};
 use teachcell::vision::VisionConfig;
 
 fn classifier() -> Classifier {
@@ -14,7 +14,7 @@ fn classifier() -> Classifier {
     Classifier::from_json(&text, "config/classifier.json").unwrap()
 }
 
-fn check(scenario: &str, depth: bool, max_mm: f64, max_deg: f64) {
+fn check(scenario: &str, depth: bool, max_mm: f64, max_deg: f64) -> ScenarioReport {
     let sc = Scenario::load(Path::new(scenario)).unwrap();
     let config = VisionConfig {
         use_depth: depth,
@@ -37,6 +37,7 @@ fn check(scenario: &str, depth: bool, max_mm: f64, max_deg: f64) {
         );
         assert_eq!(p.observation.as_ref().unwrap().used_depth, depth);
     }
+    r
 }
 
 #[test]
@@ -47,8 +48,26 @@ fn rgb_recognises_and_places_a_bolted_stick() {
 #[test]
 fn depth_recognises_and_places_a_bridge_and_a_washer_stack() {
     check("tests/data/scenarios/t4_bridge.toml", true, 1.5, 1.5);
-    // Two washers stacked exactly: only depth tells the second from the first.
     check("tests/data/scenarios/t5_washer_trap.toml", true, 1.5, 1.5);
+}
+
+#[test]
+fn rgb_sees_a_washer_put_exactly_onto_a_washer_and_the_bolt_on_top_of_both() {
+    // The second washer is the colour of the first and covers it exactly: its rim, seen
+    // 4 mm higher in perspective, moves under a pixel, which leaves only a broken ring of
+    // changed pixels. It must still be seen, and the bolt then sits on its top, not 4 mm
+    // lower on the first washer's.
+    let r = check("tests/data/scenarios/t5_washer_trap.toml", false, 1.5, 1.5);
+    let part = |id: &str| r.parts.iter().find(|p| p.id == id).unwrap();
+    let washer = part("disk_2").observation.as_ref().unwrap();
+    assert!(
+        (washer.h_top - 46.0).abs() < 0.5,
+        "second washer's top at {:.2} mm",
+        washer.h_top
+    );
+    let bolt = part("screw_1").observation.as_ref().unwrap();
+    let z = bolt.world_from_part.unwrap().translation.z;
+    assert!((z - 46.0).abs() < 0.5, "bolt seated at {z:.2} mm");
 }
 
 #[test]

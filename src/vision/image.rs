@@ -53,6 +53,51 @@ impl Mask {
         res
     }
 
+    /// Dilation by a (2r+1)×(2r+1) square, by running counts along rows then columns:
+    /// linear in the image whatever `r`.
+    pub fn dilate_square(&self, r: usize) -> Mask {
+        let (w, h) = (self.width, self.height);
+        let mut tmp = vec![0u8; w * h];
+        for v in 0..h {
+            let row = &self.data[v * w..(v + 1) * w];
+            let out = &mut tmp[v * w..(v + 1) * w];
+            // Set pixels in the window [u - r, u + r], kept as the window slides.
+            let mut n: usize = row[..r.min(w)].iter().map(|&b| b as usize).sum();
+            for u in 0..w {
+                if u + r < w {
+                    n += row[u + r] as usize;
+                }
+                if u > r {
+                    n -= row[u - r - 1] as usize;
+                }
+                out[u] = (n > 0) as u8;
+            }
+        }
+        let mut res = Mask::new(w, h);
+        let mut n = vec![0usize; w];
+        for v in 0..r.min(h) {
+            for (c, &b) in n.iter_mut().zip(&tmp[v * w..(v + 1) * w]) {
+                *c += b as usize;
+            }
+        }
+        for v in 0..h {
+            if v + r < h {
+                for (c, &b) in n.iter_mut().zip(&tmp[(v + r) * w..(v + r + 1) * w]) {
+                    *c += b as usize;
+                }
+            }
+            if v > r {
+                for (c, &b) in n.iter_mut().zip(&tmp[(v - r - 1) * w..(v - r) * w]) {
+                    *c -= b as usize;
+                }
+            }
+            for (o, &c) in res.data[v * w..(v + 1) * w].iter_mut().zip(&n) {
+                *o = (c > 0) as u8;
+            }
+        }
+        res
+    }
+
     /// Closing: small gaps shut. No opening: the change around a part stacked on one of
     /// the same colour can be a ring a pixel or two wide, which an opening would erase;
     /// speckle is left to the components' minimum area.
@@ -134,6 +179,71 @@ pub fn components(mask: &Mask, min_area: usize) -> Vec<Component> {
     }
     out.sort_by_key(|c| std::cmp::Reverse(c.area()));
     out
+}
+
+/// The set pixels of `mask` grouped by proximity: fragments less than `2r + 2` pixels
+/// apart (in the larger of the two axes) fall into one group, however small each is. A
+/// part's outline can change by a ring of isolated pixels (one stacked exactly on another
+/// of its colour), which no single component holds. Groups of at least `min_area` set
+/// pixels, largest first.
+pub fn proximity_groups(mask: &Mask, r: usize, min_area: usize) -> Vec<Component> {
+    let w = mask.width;
+    let near = mask.dilate_square(r);
+    // Label the dilated mask; each label collects the set pixels of `mask` under it.
+    let mut label = vec![u32::MAX; near.data.len()];
+    let mut groups: Vec<Component> = Vec::new();
+    let mut stack = Vec::new();
+    for start in 0..near.data.len() {
+        if near.data[start] == 0 || label[start] != u32::MAX {
+            continue;
+        }
+        let id = groups.len() as u32;
+        groups.push(Component {
+            pixels: Vec::new(),
+            u0: usize::MAX,
+            v0: usize::MAX,
+            u1: 0,
+            v1: 0,
+        });
+        label[start] = id;
+        stack.push(start);
+        while let Some(i) = stack.pop() {
+            let (u, v) = (i % w, i / w);
+            if mask.data[i] != 0 {
+                let g = &mut groups[id as usize];
+                g.pixels.push(i as u32);
+                g.u0 = g.u0.min(u);
+                g.v0 = g.v0.min(v);
+                g.u1 = g.u1.max(u + 1);
+                g.v1 = g.v1.max(v + 1);
+            }
+            // 4-connectivity suffices: the dilated fragments are squares.
+            let mut visit = |j: usize| {
+                if near.data[j] != 0 && label[j] == u32::MAX {
+                    label[j] = id;
+                    stack.push(j);
+                }
+            };
+            if u > 0 {
+                visit(i - 1);
+            }
+            if u + 1 < w {
+                visit(i + 1);
+            }
+            if v > 0 {
+                visit(i - w);
+            }
+            if v + 1 < mask.height {
+                visit(i + w);
+            }
+        }
+    }
+    groups.retain(|g| g.area() >= min_area);
+    for g in &mut groups {
+        g.pixels.sort_unstable();
+    }
+    groups.sort_by_key(|g| std::cmp::Reverse(g.area()));
+    groups
 }
 
 /// Convex hull (counter-clockwise, no collinear points) by the monotone chain.
@@ -269,6 +379,41 @@ mod tests {
             "angle {}",
             r.angle
         );
+    }
+
+    #[test]
+    fn square_dilation_matches_repeated_3x3() {
+        let mut m = Mask::new(23, 17);
+        for i in [0usize, 5, 60, 61, 200, 388, 390] {
+            m.data[i] = 1;
+        }
+        let mut slow = m.clone();
+        for _ in 0..3 {
+            slow = slow.morph(true);
+        }
+        assert_eq!(m.dilate_square(3).data, slow.data);
+        assert_eq!(m.dilate_square(0).data, m.data);
+    }
+
+    #[test]
+    fn proximity_groups_gather_a_broken_ring_and_leave_far_specks_apart() {
+        // A ring of isolated pixels (every third one of a circle) and one speck far off.
+        let mut m = Mask::new(80, 60);
+        for k in 0..60 {
+            if k % 3 == 0 {
+                let a = k as f64 * std::f64::consts::TAU / 60.0;
+                let (u, v) = (30.0 + 15.0 * a.cos(), 30.0 + 15.0 * a.sin());
+                m.data[v.round() as usize * 80 + u.round() as usize] = 1;
+            }
+        }
+        m.data[5 * 80 + 75] = 1;
+        assert!(components(&m, 2).is_empty(), "no component holds the ring");
+        let g = proximity_groups(&m, 3, 1);
+        assert_eq!(g.len(), 2);
+        assert_eq!(g[0].area(), 20);
+        assert_eq!((g[0].u0, g[0].u1, g[0].v0, g[0].v1), (15, 46, 15, 46));
+        assert_eq!(g[1].pixels, vec![5 * 80 + 75]);
+        assert_eq!(proximity_groups(&m, 3, 5).len(), 1);
     }
 
     #[test]

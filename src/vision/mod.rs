@@ -18,7 +18,7 @@ use crate::frames::{CameraModel, FrameView};
 use crate::geometry::Pose;
 use crate::scene::{Scene, ScenePart};
 use classify::{features, Classifier, Recognition};
-use image::{components, convex_hull, outline_points, Component, Mask};
+use image::{convex_hull, outline_points, proximity_groups, Component, Mask};
 use pose::{estimate_depth, estimate_rgb, orient_by_centroid, rest_poses, RestPose};
 
 /// Tuning of the front end; the defaults suit 640×480 at 30 fps.
@@ -38,9 +38,12 @@ pub struct VisionConfig {
     pub change_threshold: f32,
     /// ...or its depth moved by more than this, mm.
     pub depth_change_mm: f32,
-    /// Smallest component of the AOC, pixels.
+    /// The threshold rises to this many times the median difference between the two
+    /// settled images (their noise floor) when that is higher.
+    pub noise_factor: f32,
+    /// Smallest area of change, pixels (fragments near each other counted together).
     pub min_area: usize,
-    /// Components within this many pixels of the largest belong to the same part.
+    /// Fragments of change less than about this many pixels apart belong to the same part.
     pub merge_gap: usize,
     /// Use the depth plane when frames carry one.
     pub use_depth: bool,
@@ -56,6 +59,7 @@ impl Default for VisionConfig {
             max_average: 12,
             change_threshold: 30.0,
             depth_change_mm: 2.5,
+            noise_factor: 6.0,
             min_area: 40,
             merge_gap: 12,
             use_depth: true,
@@ -291,13 +295,28 @@ impl FrontEnd {
             let mid = ratios.len() / 2;
             *ratios.select_nth_unstable_by(mid, f32::total_cmp).1
         };
-        let mut mask = Mask::new(w, h);
-        let thr = self.config.change_threshold;
-        for i in 0..w * h {
-            let d: f32 = (0..3)
+        let diff = |i: usize| -> f32 {
+            (0..3)
                 .map(|c| (now.rgb[3 * i + c] - gain * reference.rgb[3 * i + c]).abs())
-                .sum();
-            let mut changed = d > thr;
+                .sum()
+        };
+        // The noise floor of this pair of settled images: nearly every pixel is unchanged,
+        // so the median difference over a sparse sample is noise. The threshold stays far
+        // above it however many frames went into the means.
+        let mut floor: Vec<f32> = (0..w * h).step_by(13).map(diff).collect();
+        let noise = if floor.is_empty() {
+            0.0
+        } else {
+            let mid = floor.len() / 2;
+            *floor.select_nth_unstable_by(mid, f32::total_cmp).1
+        };
+        let thr = self
+            .config
+            .change_threshold
+            .max(self.config.noise_factor * noise);
+        let mut mask = Mask::new(w, h);
+        for i in 0..w * h {
+            let mut changed = diff(i) > thr;
             if let (Some(a), Some(b)) = (&reference.depth, &now.depth) {
                 if a[i] > 0.0 && b[i] > 0.0 && (a[i] - b[i]).abs() > self.config.depth_change_mm {
                     changed = true;
@@ -305,28 +324,17 @@ impl FrontEnd {
             }
             mask.data[i] = changed as u8;
         }
-        let mut comps = components(&mask.clean(), self.config.min_area);
-        if comps.is_empty() {
-            return comps;
-        }
-        // The largest component and the fragments near it.
-        let mut chosen = vec![comps.remove(0)];
-        loop {
-            let before = chosen.len();
-            let mut rest = Vec::new();
-            for c in comps.drain(..) {
-                if chosen.iter().any(|k| k.gap(&c) <= self.config.merge_gap) {
-                    chosen.push(c);
-                } else {
-                    rest.push(c);
-                }
-            }
-            comps = rest;
-            if chosen.len() == before {
-                break;
-            }
-        }
-        chosen
+        // The largest group of changed pixels, fragments near each other counted together:
+        // a part stacked exactly on one of its own colour changes only a broken ring of
+        // pixels where its rim, side wall and shading moved (each far above the noise, but
+        // no fragment of it as large as `min_area`).
+        let mut groups = proximity_groups(
+            &mask.clean(),
+            self.config.merge_gap / 2,
+            self.config.min_area,
+        );
+        groups.truncate(1);
+        groups
     }
 
     fn process(&mut self, now: &Settled, stamp: u64) -> Option<Observation> {
