@@ -1,14 +1,26 @@
 //! Per-frame cost of the vision front end at 640×480 on one core, and camsim's render cost:
 //! medians over many frames of the t9 scenario (RGB and RGB + depth).
+//! Times are the thread's CPU time, the cost on one core: on a shared machine wall time
+//! counts the other processes' turns too.
 //! Run: `cargo bench --bench vision`.
 
 use std::path::Path;
-use std::time::Instant;
 use teachcell::camsim::{CamSim, Scenario};
 use teachcell::frames::validate;
 use teachcell::vision::classify::Classifier;
 use teachcell::vision::report::{fixed_heights, fixed_parts, median};
 use teachcell::vision::{FrontEnd, VisionConfig};
+
+/// CPU time of this thread, ms.
+fn thread_cpu_ms() -> f64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: clock_gettime writes one timespec through a valid pointer.
+    unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+    ts.tv_sec as f64 * 1e3 + ts.tv_nsec as f64 * 1e-6
+}
 
 fn main() {
     let text = std::fs::read_to_string("config/classifier.json").expect("config/classifier.json");
@@ -34,23 +46,23 @@ fn main() {
         let (mut render, mut unchanged, mut any, mut change) =
             (Vec::new(), Vec::new(), Vec::new(), Vec::new());
         while sim.has_next() {
-            let t0 = Instant::now();
+            let t0 = thread_cpu_ms();
             let h = sim.render_next(&mut buf);
-            render.push(t0.elapsed().as_secs_f64() * 1e3);
+            render.push(thread_cpu_ms() - t0);
             let view = validate(&h, &buf).expect("camsim keeps the contract");
             let was = fe.is_settled();
             // The frame that settles on a change is timed again on copies of the state, so
             // its median rests on more than one run.
             let before = fe.clone();
-            let t0 = Instant::now();
+            let t0 = thread_cpu_ms();
             let obs = fe.feed(&view);
-            let ms = t0.elapsed().as_secs_f64() * 1e3;
+            let ms = thread_cpu_ms() - t0;
             if obs.is_some() {
                 for _ in 0..9 {
                     let mut again = before.clone();
-                    let t0 = Instant::now();
+                    let t0 = thread_cpu_ms();
                     again.feed(&view);
-                    change.push(t0.elapsed().as_secs_f64() * 1e3);
+                    change.push(thread_cpu_ms() - t0);
                 }
                 change.push(ms);
             } else {

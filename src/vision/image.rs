@@ -187,9 +187,31 @@ pub fn components(mask: &Mask, min_area: usize) -> Vec<Component> {
 /// of its colour), which no single component holds. Groups of at least `min_area` set
 /// pixels, largest first.
 pub fn proximity_groups(mask: &Mask, r: usize, min_area: usize) -> Vec<Component> {
-    let w = mask.width;
-    let near = mask.dilate_square(r);
-    // Label the dilated mask; each label collects the set pixels of `mask` under it.
+    let (w, h) = (mask.width, mask.height);
+    // Work on the box around the set pixels only: the change is usually small.
+    let (mut u0, mut v0, mut u1, mut v1) = (w, h, 0, 0);
+    for (v, row) in mask.data.chunks_exact(w.max(1)).enumerate() {
+        if let Some(a) = row.iter().position(|&b| b != 0) {
+            let b = row.iter().rposition(|&b| b != 0).unwrap_or(a);
+            u0 = u0.min(a);
+            u1 = u1.max(b + 1);
+            v0 = v0.min(v);
+            v1 = v1.max(v + 1);
+        }
+    }
+    if u0 >= u1 {
+        return Vec::new();
+    }
+    let (u0, v0) = (u0.saturating_sub(r), v0.saturating_sub(r));
+    let (u1, v1) = ((u1 + r).min(w), (v1 + r).min(h));
+    let bw = u1 - u0;
+    let mut crop = Mask::new(bw, v1 - v0);
+    for v in v0..v1 {
+        crop.data[(v - v0) * bw..(v - v0 + 1) * bw]
+            .copy_from_slice(&mask.data[v * w + u0..v * w + u1]);
+    }
+    let near = crop.dilate_square(r);
+    // Label the dilated box; each label collects the set pixels of `mask` under it.
     let mut label = vec![u32::MAX; near.data.len()];
     let mut groups: Vec<Component> = Vec::new();
     let mut stack = Vec::new();
@@ -208,33 +230,25 @@ pub fn proximity_groups(mask: &Mask, r: usize, min_area: usize) -> Vec<Component
         label[start] = id;
         stack.push(start);
         while let Some(i) = stack.pop() {
-            let (u, v) = (i % w, i / w);
-            if mask.data[i] != 0 {
+            let (cu, cv) = (i % bw, i / bw);
+            if crop.data[i] != 0 {
+                let (u, v) = (cu + u0, cv + v0);
                 let g = &mut groups[id as usize];
-                g.pixels.push(i as u32);
+                g.pixels.push((v * w + u) as u32);
                 g.u0 = g.u0.min(u);
                 g.v0 = g.v0.min(v);
                 g.u1 = g.u1.max(u + 1);
                 g.v1 = g.v1.max(v + 1);
             }
-            // 4-connectivity suffices: the dilated fragments are squares.
-            let mut visit = |j: usize| {
-                if near.data[j] != 0 && label[j] == u32::MAX {
-                    label[j] = id;
-                    stack.push(j);
+            // 8-connectivity: squares touching at a corner hold pixels 2r + 1 apart.
+            for nv in cv.saturating_sub(1)..(cv + 2).min(crop.height) {
+                for nu in cu.saturating_sub(1)..(cu + 2).min(bw) {
+                    let j = nv * bw + nu;
+                    if near.data[j] != 0 && label[j] == u32::MAX {
+                        label[j] = id;
+                        stack.push(j);
+                    }
                 }
-            };
-            if u > 0 {
-                visit(i - 1);
-            }
-            if u + 1 < w {
-                visit(i + 1);
-            }
-            if v > 0 {
-                visit(i - w);
-            }
-            if v + 1 < mask.height {
-                visit(i + w);
             }
         }
     }
@@ -414,6 +428,13 @@ mod tests {
         assert_eq!((g[0].u0, g[0].u1, g[0].v0, g[0].v1), (15, 46, 15, 46));
         assert_eq!(g[1].pixels, vec![5 * 80 + 75]);
         assert_eq!(proximity_groups(&m, 3, 5).len(), 1);
+        assert!(proximity_groups(&Mask::new(8, 8), 3, 1).is_empty());
+        let mut corner = Mask::new(8, 8);
+        corner.data[63] = 1;
+        corner.data[0] = 1;
+        let g = proximity_groups(&corner, 2, 1);
+        assert_eq!(g.len(), 2);
+        assert_eq!(proximity_groups(&corner, 3, 1)[0].pixels, vec![0, 63]);
     }
 
     #[test]
