@@ -32,8 +32,8 @@ fn rss_kb(pid: u32) -> anyhow::Result<u64> {
         .with_context(|| format!("{path}: no VmRSS"))
 }
 
-/// Open descriptors of the daemon at rest. A control connection the daemon has not closed
-/// yet would count once, so the smallest of a few reads is taken.
+/// Open descriptors of the daemon at rest. A connection the daemon has not closed yet
+/// would count, so the smallest of a few reads is taken.
 fn fds(pid: u32) -> anyhow::Result<usize> {
     let path = format!("/proc/{pid}/fd");
     let mut least = usize::MAX;
@@ -117,8 +117,23 @@ pub fn soak(demos: usize, scenario: Option<&Path>, every: usize) -> anyhow::Resu
             .collect(),
     );
     let late = median(samples[demos - tenth..].iter().map(|s| s.rss_kb).collect());
-    let fds_after_warm = samples[warm.saturating_sub(1)].fds;
+    // Descriptors open for a moment (the controller's connection closing as the next
+    // demonstration starts) are not growth: compare medians, and say how often and how
+    // far the count stood above the start.
+    let fds_early = median(
+        samples[warm..warm + tenth]
+            .iter()
+            .map(|s| s.fds as u64)
+            .collect(),
+    ) as usize;
+    let fds_late = median(
+        samples[demos - tenth..]
+            .iter()
+            .map(|s| s.fds as u64)
+            .collect(),
+    ) as usize;
     let fds_max = samples[warm..].iter().map(|s| s.fds).max().unwrap_or(0);
+    let fds_above = samples[warm..].iter().filter(|s| s.fds > fds_early).count();
     let mut secs: Vec<u64> = samples
         .iter()
         .map(|s| (s.seconds * 1000.0) as u64)
@@ -135,11 +150,15 @@ pub fn soak(demos: usize, scenario: Option<&Path>, every: usize) -> anyhow::Resu
         early as f64 / 1024.0,
         late as f64 / 1024.0
     );
-    println!("  open descriptors after warm-up {fds_after_warm}, most after that {fds_max}");
+    println!(
+        "  open descriptors after warm-up {fds_early}, at the end {fds_late} (median of {tenth} each); \
+         above {fds_early} in {fds_above} of {} samples, at most {fds_max}",
+        demos - warm
+    );
     let mut failed = Vec::new();
-    if fds_max > fds_after_warm {
+    if fds_late > fds_early {
         failed.push(format!(
-            "open descriptors grew from {fds_after_warm} to {fds_max}"
+            "open descriptors grew from {fds_early} to {fds_late}"
         ));
     }
     if late > early + RSS_SLACK_KB {
