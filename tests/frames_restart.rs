@@ -59,3 +59,54 @@ fn a_killed_camera_is_picked_up_again_and_its_stale_resources_cleaned() {
     assert_eq!(c.dropped, 0);
     assert!(c.received >= 15);
 }
+
+#[test]
+fn a_stepped_camera_waits_for_a_slow_subscriber_and_no_frame_is_lost() {
+    // camsim renders a frame in a few milliseconds; this subscriber takes 15 ms over each.
+    // Stepped across processes, the camera waits until each frame is taken, so the slow
+    // side gets every frame of the demonstration: none lost, however the two are scheduled.
+    let camera = format!("lockstep_{}", std::process::id());
+    let scenario = "tests/data/scenarios/t2_cube_tower.toml";
+    let frames = teachcell::camsim::CamSim::new(
+        teachcell::camsim::Scenario::load(std::path::Path::new(scenario)).unwrap(),
+        false,
+    )
+    .frames_per_pass();
+    let mut sub = FrameSubscriber::open(&camera).unwrap();
+    let mut child = Command::new(env!("CARGO_BIN_EXE_teachcell"))
+        .args([
+            "camsim",
+            "--stepped",
+            "--scenario",
+            scenario,
+            "--camera",
+            &camera,
+        ])
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .expect("start camsim");
+    let t0 = Instant::now();
+    let mut seqs = Vec::new();
+    while (seqs.len() as u64) < frames {
+        assert!(
+            t0.elapsed() < Duration::from_secs(120),
+            "{} of {frames} frames: {:?}",
+            seqs.len(),
+            sub.counters()
+        );
+        sub.wait_and_drain(Duration::from_millis(5), |f| {
+            seqs.push(f.header.seq);
+            std::thread::sleep(Duration::from_millis(15));
+        })
+        .unwrap();
+        if child.try_wait().unwrap().is_some() {
+            // Whatever it sent before it ended is already here or in the buffer.
+            sub.wait_and_drain(Duration::from_millis(5), |f| seqs.push(f.header.seq))
+                .unwrap();
+            break;
+        }
+    }
+    let _ = child.wait();
+    assert_eq!(sub.counters().lost, 0, "{:?}", sub.counters());
+    assert_eq!(seqs, (0..frames).collect::<Vec<u64>>());
+}

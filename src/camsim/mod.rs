@@ -450,8 +450,14 @@ pub struct PublishReport {
     pub median_render_ms: f64,
 }
 
-/// Publishes the scenario on `teachcell/<camera>/frames`: at `fps` by the wall clock, or as
-/// fast as it renders when `stepped` (stamps still at the nominal rate). Stops after
+/// How long a stepped camera waits for its subscriber to take a frame before it goes on
+/// at its own pace.
+const LOCKSTEP_WAIT: Duration = Duration::from_secs(2);
+
+/// Publishes the scenario on `teachcell/<camera>/frames`: at `fps` by the wall clock, or
+/// when `stepped` (stamps still at the nominal rate) each frame as soon as the subscriber
+/// has taken the one before (`frames::transport::CONSUMED`), or as fast as it renders when
+/// no subscriber says so. Stops after
 /// `max_frames` when given, at the end of the demonstration otherwise (unless repeating), or
 /// when `stop` says so.
 pub fn publish(
@@ -473,6 +479,8 @@ pub fn publish(
     }
     let mut report = PublishReport::default();
     let mut times = Vec::new();
+    // A stepped camera starts in lock-step: its subscriber is usually there first.
+    let mut lockstep = stepped;
     while sim.has_next() && max_frames.is_none_or(|m| report.frames < m) && !stop() {
         let k = sim.frame_index();
         let due = start + Duration::from_secs_f64(k as f64 / fps);
@@ -486,6 +494,15 @@ pub fn publish(
         let len = sim.payload_len();
         publisher.publish(len, |buf| sim.render_next(buf))?;
         times.push(t0.elapsed().as_secs_f64() * 1e3);
+        if stepped {
+            // Lock-step with a subscriber that says it has taken each frame; one that stops
+            // saying so (gone, or not ours) gets frames at render speed until it does again.
+            lockstep = publisher.wait_consumed(if lockstep {
+                LOCKSTEP_WAIT
+            } else {
+                Duration::ZERO
+            });
+        }
         if !stepped && Instant::now() > due + Duration::from_secs_f64(1.0 / fps) {
             report.late += 1;
         }

@@ -2,6 +2,13 @@
 //! caller fill it in place and notifies the event service; a subscriber that waits on a
 //! WaitSet (≤ 5 ms) and drains every frame straight from shared memory. Signal handling is
 //! disabled everywhere so that the daemon, not iceoryx2, owns SIGINT/SIGTERM.
+//!
+//! Beyond frames.md, and harmless to parties that do not know it: our subscriber, having
+//! taken the frames that arrived, notifies the same event service with event id
+//! `CONSUMED`. A stepped camera (camsim in tests) waits for that before it renders the
+//! next frame, so camera and daemon run in lock-step across processes and no frame is lost
+//! however slow the machine. A camera that never listens is not slowed; a stepped camera
+//! facing a subscriber that never says so falls back to its own pace.
 
 use super::{FrameCounters, FrameGate, FrameHeader, FrameView};
 use iceoryx2::port::listener::Listener;
@@ -13,6 +20,10 @@ use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 /// The longest a subscriber waits on the event service before it drains anyway.
 pub const MAX_WAIT: Duration = Duration::from_millis(5);
+
+/// Event id with which a subscriber says it has taken the frames that arrived (publishers
+/// notify frames with the default id 0; frames.md allows any).
+pub const CONSUMED: usize = 201;
 
 #[derive(Debug, thiserror::Error)]
 #[error("iceoryx2 {what} for `{service}`: {detail}")]
@@ -69,6 +80,7 @@ fn now_ns() -> u64 {
 pub struct FramePublisher {
     publisher: Publisher<ipc::Service, [u8], FrameHeader>,
     notifier: Notifier<ipc::Service>,
+    consumed: Listener<ipc::Service>,
     max_len: usize,
     service: String,
     // Dropped last: the ports above belong to it.
@@ -103,9 +115,14 @@ impl FramePublisher {
             .notifier_builder()
             .create()
             .map_err(err("notifier", &name))?;
+        let consumed = event
+            .listener_builder()
+            .create()
+            .map_err(err("listener", &name))?;
         Ok(FramePublisher {
             publisher,
             notifier,
+            consumed,
             max_len,
             service: name,
             _node: node,
@@ -144,10 +161,34 @@ impl FramePublisher {
     }
 }
 
+impl FramePublisher {
+    /// Waits up to `timeout` (zero: only looks) for a subscriber to say it has taken the
+    /// frames sent; true if one did.
+    pub fn wait_consumed(&self, timeout: Duration) -> bool {
+        let deadline = Instant::now() + timeout;
+        let mut seen = false;
+        loop {
+            let mark = |a: EventActivation| {
+                seen |= a.id.as_value() == CONSUMED;
+            };
+            let left = deadline.saturating_duration_since(Instant::now());
+            let r = if left.is_zero() {
+                self.consumed.try_wait(mark)
+            } else {
+                self.consumed.timed_wait(mark, left)
+            };
+            if seen || r.is_err() || Instant::now() >= deadline {
+                return seen;
+            }
+        }
+    }
+}
+
 /// The daemon's (or a tool's) side of the contract.
 pub struct FrameSubscriber {
     subscriber: Subscriber<ipc::Service, [u8], FrameHeader>,
     listener: Listener<ipc::Service>,
+    consumed: Notifier<ipc::Service>,
     waitset: WaitSet<ipc::Service>,
     gate: FrameGate,
     service: String,
@@ -182,6 +223,10 @@ impl FrameSubscriber {
             .listener_builder()
             .create()
             .map_err(err("listener", &name))?;
+        let consumed = event
+            .notifier_builder()
+            .create()
+            .map_err(err("notifier", &name))?;
         let waitset = WaitSetBuilder::new()
             .signal_handling_mode(SignalHandlingMode::Disabled)
             .create::<ipc::Service>()
@@ -189,6 +234,7 @@ impl FrameSubscriber {
         Ok(FrameSubscriber {
             subscriber,
             listener,
+            consumed,
             waitset,
             gate: FrameGate::new(),
             service: name,
@@ -244,6 +290,10 @@ impl FrameSubscriber {
             }
         }
         if handed > 0 {
+            // Said after the frames were handled: a stepped camera renders the next now.
+            let _ = self
+                .consumed
+                .notify_with_custom_event_id(EventId::new(CONSUMED));
             self.last_frame = Instant::now();
         } else if self.last_frame.elapsed() > Duration::from_secs(1)
             && self.last_cleanup.elapsed() > Duration::from_secs(1)
