@@ -1,6 +1,6 @@
 //! Development aid: one AG solve of a random assembly, for profiling
-//! (usage: profile_random N SEED); the compatibility cache is warmed by a first solve, as
-//! the bench does, and the second is timed.
+//! (usage: profile_random N SEED [REPS]); the compatibility cache is warmed by a first solve,
+//! as the bench does, and the next REPS (default 1) are timed.
 use teachcell::catalog::parse_catalog;
 use teachcell::eval::{noise::observe, tasks::random_assembly};
 use teachcell::graph::CompatCache;
@@ -22,18 +22,21 @@ fn main() {
         &Options::default(),
         &mut cache,
     );
-    let t = std::time::Instant::now();
-    let o = run(
-        &p,
-        Method::Ag(Prior::ExactPair),
-        &Options::default(),
-        &mut cache,
-    );
-    println!(
-        "{} ms, {} relations, {} candidates, converged {}",
-        t.elapsed().as_millis(),
-        o.relations.len(),
-        o.candidates,
-        o.converged
-    );
+    let reps: usize = a.get(3).map_or(1, |r| r.parse().unwrap());
+    for _ in 0..reps {
+        let t = std::time::Instant::now();
+        let o = run(
+            &p,
+            Method::Ag(Prior::ExactPair),
+            &Options::default(),
+            &mut cache,
+        );
+        println!(
+            "{} ms, {} relations, {} candidates, converged {}",
+            t.elapsed().as_millis(),
+            o.relations.len(),
+            o.candidates,
+            o.converged
+        );
+    }
 }

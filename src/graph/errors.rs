@@ -131,37 +131,72 @@ pub fn pair_errors(wa: &WorldFeatures, wb: &WorldFeatures, pair: FeaturePair) ->
     }
 }
 
+/// g Σ gᵀ for a row g and a symmetric Σ, by hand: this runs for every candidate judged.
 fn quad(g: &RowVector6<f64>, cov: &Matrix6<f64>) -> f64 {
-    (g * cov * g.transpose())[0]
+    let c = cov.as_slice();
+    let mut s = 0.0;
+    for i in 0..6 {
+        let mut t = 0.0;
+        for j in 0..6 {
+            t += c[6 * j + i] * g[j];
+        }
+        s += g[i] * t;
+    }
+    s
 }
 
-/// Variances of (angle, offset) contributed by one part's pose uncertainty.
-fn part_variances(
-    pose: &Pose,
-    noise: &PartNoise,
-    e: &PairErrors,
-    kind: RelationKind,
-) -> (f64, f64) {
+/// `quad` for a row whose translation part is zero: only the rotation block counts.
+fn quad_rot(l: &Vector3<f64>, cov: &Matrix6<f64>) -> f64 {
+    let c = cov.as_slice();
+    let mut s = 0.0;
+    for i in 0..3 {
+        let mut t = 0.0;
+        for j in 0..3 {
+            t += c[6 * (j + 3) + i + 3] * l[j];
+        }
+        s += l[i] * t;
+    }
+    s
+}
+
+/// Whether a pose uncertainty is nil (a fixed part, or one fixed by its relations).
+fn exact(noise: &PartNoise) -> bool {
+    (0..6).all(|i| noise.cov[(i, i)] == 0.0)
+}
+
+/// Variance of the angle contributed by one part's pose uncertainty.
+fn angle_variance(pose: &Pose, noise: &PartNoise, e: &PairErrors) -> f64 {
+    if exact(noise) {
+        return 0.0;
+    }
     let cov = &noise.cov;
     let e1 = crate::graph::any_perpendicular(&e.dir);
     let e2 = e.dir.cross(&e1);
-    let rot_row = |d: &Vector3<f64>| {
-        let l = pose.rotation.inverse_transform_vector(d);
-        RowVector6::new(0.0, 0.0, 0.0, l.x, l.y, l.z)
-    };
-    let var_angle = 0.5 * (quad(&rot_row(&e1), cov) + quad(&rot_row(&e2), cov));
+    let rot = |d: &Vector3<f64>| quad_rot(&pose.rotation.inverse_transform_vector(d), cov);
+    0.5 * (rot(&e1) + rot(&e2))
+}
+
+/// Variance of the offset contributed by one part's pose uncertainty.
+fn offset_variance(pose: &Pose, noise: &PartNoise, e: &PairErrors, kind: RelationKind) -> f64 {
+    if exact(noise) {
+        return 0.0;
+    }
+    let cov = &noise.cov;
     let s = pose
         .rotation
         .inverse_transform_vector(&(e.mid - pose.translation.vector).coords);
-    let disp_row = |d: &Vector3<f64>| {
+    let disp = |d: &Vector3<f64>| {
         let m = s.cross(&pose.rotation.inverse_transform_vector(d));
-        RowVector6::new(d.x, d.y, d.z, m.x, m.y, m.z)
+        quad(&RowVector6::new(d.x, d.y, d.z, m.x, m.y, m.z), cov)
     };
-    let var_offset = match kind {
-        RelationKind::Coplanar => quad(&disp_row(&e.dir), cov),
-        RelationKind::Colinear => 0.5 * (quad(&disp_row(&e1), cov) + quad(&disp_row(&e2), cov)),
-    };
-    (var_angle, var_offset)
+    match kind {
+        RelationKind::Coplanar => disp(&e.dir),
+        RelationKind::Colinear => {
+            let e1 = crate::graph::any_perpendicular(&e.dir);
+            let e2 = e.dir.cross(&e1);
+            0.5 * (disp(&e1) + disp(&e2))
+        }
+    }
 }
 
 impl PairErrors {
@@ -174,12 +209,35 @@ impl PairErrors {
         nb: &PartNoise,
         kind: RelationKind,
     ) -> (f64, f64) {
-        let (aa, oa) = part_variances(&wa.pose, na, self, kind);
-        let (ab, ob) = part_variances(&wb.pose, nb, self, kind);
         (
-            aa + ab + SLACK_ANGLE_RAD.powi(2),
-            oa + ob + SLACK_OFFSET_MM.powi(2),
+            self.angle_variance(wa, na, wb, nb),
+            self.offset_variance(wa, na, wb, nb, kind),
         )
+    }
+
+    fn angle_variance(
+        &self,
+        wa: &WorldFeatures,
+        na: &PartNoise,
+        wb: &WorldFeatures,
+        nb: &PartNoise,
+    ) -> f64 {
+        angle_variance(&wa.pose, na, self)
+            + angle_variance(&wb.pose, nb, self)
+            + SLACK_ANGLE_RAD.powi(2)
+    }
+
+    fn offset_variance(
+        &self,
+        wa: &WorldFeatures,
+        na: &PartNoise,
+        wb: &WorldFeatures,
+        nb: &PartNoise,
+        kind: RelationKind,
+    ) -> f64 {
+        offset_variance(&wa.pose, na, self, kind)
+            + offset_variance(&wb.pose, nb, self, kind)
+            + SLACK_OFFSET_MM.powi(2)
     }
 
     /// Squared normalised error: angle and offset against their predicted deviations.
@@ -204,7 +262,8 @@ impl PairErrors {
         pair: FeaturePair,
         k: f64,
     ) -> bool {
-        let (va, vo) = self.variances(wa, na, wb, nb, pair.kind);
-        self.angle <= k * va.sqrt() && self.offset <= k * vo.sqrt()
+        // The angle first: most feature pairs of a scene are not even parallel.
+        self.angle <= k * self.angle_variance(wa, na, wb, nb).sqrt()
+            && self.offset <= k * self.offset_variance(wa, na, wb, nb, pair.kind).sqrt()
     }
 }

@@ -59,6 +59,8 @@ pub struct Graph {
     /// For each candidate, whether it can hold without solids interpenetrating
     /// (`contact`), judged at the poses the graph was built at.
     pub plausible: Vec<bool>,
+    /// For each part, the candidates touching it, in increasing order.
+    pub by_part: Vec<Vec<usize>>,
 }
 
 impl Graph {
@@ -66,6 +68,11 @@ impl Graph {
     pub fn contradicts(&self, i: usize, j: usize) -> bool {
         self.group_of[i] == self.group_of[j]
             && self.groups[self.group_of[i]].contradicts(self.slot[i], self.slot[j])
+    }
+
+    /// The candidates touching part `i`, in increasing order.
+    pub fn of_part(&self, i: usize) -> &[usize] {
+        self.by_part.get(i).map_or(&[], Vec::as_slice)
     }
 }
 
@@ -186,6 +193,11 @@ impl Graph {
                 type_a, &world[a], type_b, &world[b], c.pair, &exempt_a, &exempt_b, margin,
             ));
         }
+        if self.by_part.len() <= b {
+            self.by_part.resize(b + 1, Vec::new());
+        }
+        self.by_part[a].extend(&members);
+        self.by_part[b].extend(&members);
         self.group_of
             .extend(std::iter::repeat_n(self.groups.len(), members.len()));
         self.slot.extend(0..members.len());

@@ -271,33 +271,40 @@ fn enter_part(
     prior: Prior,
     opts: &Options,
 ) {
-    let others = posterior(p, graph, x, on, opts);
-    let world: Vec<Option<WorldFeatures>> = (0..p.n())
-        .map(|i| (active[i] && i != k).then(|| WorldFeatures::new(p.type_of(i), &x[i])))
-        .collect();
-    let mut mine: Vec<usize> = (0..graph.candidates.len())
+    let mut mine: Vec<usize> = graph
+        .of_part(k)
+        .iter()
+        .copied()
         .filter(|&c| {
             let cand = &graph.candidates[c];
             !banned[c]
                 && (!opts.contact_prior || graph.plausible[c])
-                && (cand.a == k || cand.b == k)
                 && active[cand.a]
                 && active[cand.b]
         })
         .collect();
-    // Square-root factors of the partners' covariances, each computed once.
-    let mut factors: Vec<CovFactor> = vec![CovFactor(None); p.n()];
+    // Only the partners' poses, covariances and their square-root factors are needed:
+    // each computed once, from the relations touching that partner alone.
+    let n = p.n();
+    let mut others: Vec<PartNoise> = vec![PartNoise::fixed(); n];
+    let mut world: Vec<Option<WorldFeatures>> = vec![None; n];
+    let mut factors: Vec<CovFactor> = vec![CovFactor(None); n];
+    let mut rows: Vec<Row> = Vec::new();
     for &c in &mine {
         let cand = &graph.candidates[c];
         let j = if cand.a == k { cand.b } else { cand.a };
-        if factors[j].0.is_none() {
+        if world[j].is_none() {
+            world[j] = Some(WorldFeatures::new(p.type_of(j), &x[j]));
+            others[j] = posterior_of(p, graph, x, on, opts, j, &mut rows);
             factors[j] = CovFactor::of(&others[j].cov);
         }
     }
     let local = p.only_free(k);
     let mut taken: Vec<usize> = Vec::new();
     let mut info = information(p, k);
-    let mut rows: Vec<Row> = Vec::new();
+    // The constraints the last refit of part k had: a relation that leaves them as they
+    // were (one implied by those taken) is added without refitting.
+    let mut fitted: Vec<Candidate> = Vec::new();
     loop {
         let wk = WorldFeatures::new(p.type_of(k), &x[k]);
         let nk = PartNoise {
@@ -336,8 +343,20 @@ fn enter_part(
         taken.push(c);
         on[c] = true;
         let rels: Vec<Candidate> = taken.iter().map(|&t| graph.candidates[t]).collect();
+        let cons = super::classes::spanning(&local, &rels);
+        if cons == fitted {
+            // The pose stays where the same constraints put it, so only the new relation's
+            // information is new.
+            let r = &graph.candidates[c];
+            rows.clear();
+            p.relation_rows(r, x, &mut rows);
+            let other = if r.a == k { r.b } else { r.a };
+            info += relation_information(&rows, r.a == k, &factors[other], opts.sigma_rel);
+            continue;
+        }
         let mut xs = x.to_vec();
         m_step(&local, &mut xs, &rels, opts.sigma_rel, 30);
+        fitted = cons;
         x[k] = xs[k];
         info = information(p, k);
         for r in &rels {
@@ -346,6 +365,42 @@ fn enter_part(
             let other = if r.a == k { r.b } else { r.a };
             info += relation_information(&rows, r.a == k, &factors[other], opts.sigma_rel);
         }
+    }
+}
+
+/// Part `j`'s pose covariance given the chosen relations: `posterior` for one part, from
+/// the relations touching it, summed in the same order.
+fn posterior_of(
+    p: &Problem,
+    graph: &Graph,
+    x: &[Pose],
+    on: &[bool],
+    opts: &Options,
+    j: usize,
+    rows: &mut Vec<Row>,
+) -> PartNoise {
+    if p.var[j].is_none() {
+        return PartNoise::fixed();
+    }
+    let w = 1.0 / opts.sigma_rel.powi(2);
+    let mut total = information(p, j);
+    for &k in graph.of_part(j) {
+        if !on[k] {
+            continue;
+        }
+        let c = &graph.candidates[k];
+        rows.clear();
+        p.relation_rows(c, x, rows);
+        for r in rows.iter() {
+            if c.a == j {
+                total += w * r.ja.transpose() * r.ja;
+            } else {
+                total += w * r.jb.transpose() * r.jb;
+            }
+        }
+    }
+    PartNoise {
+        cov: total.try_inverse().unwrap_or_else(Matrix6::zeros),
     }
 }
 

@@ -4,7 +4,7 @@
 
 use super::problem::Problem;
 use super::sparse::BlockSym;
-use crate::geometry::{Pose, Row};
+use crate::geometry::{Pose, RelationKind, Row};
 use crate::graph::Candidate;
 use nalgebra::DVector;
 
@@ -34,12 +34,15 @@ fn add_rows(
     }
 }
 
+/// The cost at `x` (the observations' and the relations') and every relation's rows there,
+/// one after another, so that an accepted step's rows serve the next normal equations.
 fn cost(p: &Problem, x: &[Pose], on: &[Candidate], w: f64, rows: &mut Vec<Row>) -> f64 {
     let mut c = p.obs_cost(x);
+    rows.clear();
     for cand in on {
-        rows.clear();
+        let start = rows.len();
         p.relation_rows(cand, x, rows);
-        c += rows.iter().map(|r| w * r.r * r.r).sum::<f64>();
+        c += rows[start..].iter().map(|r| w * r.r * r.r).sum::<f64>();
     }
     c
 }
@@ -59,7 +62,9 @@ pub fn m_step(
     let on = spanning.as_slice();
     let n = 6 * p.nvars;
     let w = 1.0 / (sigma_rel * sigma_rel);
+    // Rows of every relation at `x`, in the order of `on`, with where each one's start.
     let mut rows = Vec::new();
+    let mut trial = Vec::new();
     let mut lambda = 1e-6;
     let mut current = cost(p, x, on, w, &mut rows);
     if n == 0 {
@@ -70,10 +75,11 @@ pub fn m_step(
         let mut h = BlockSym::new(p.nvars);
         g.fill(0.0);
         p.obs_normal_equations(x, &mut h, &mut g);
+        let mut start = 0;
         for cand in on {
-            rows.clear();
-            p.relation_rows(cand, x, &mut rows);
-            add_rows(p, cand, &rows, w, &mut h, &mut g);
+            let len = row_count(p, cand);
+            add_rows(p, cand, &rows[start..start + len], w, &mut h, &mut g);
+            start += len;
         }
         let mut improved = false;
         for _ in 0..10 {
@@ -83,11 +89,12 @@ pub fn m_step(
             };
             let delta = -step;
             let candidate = p.retract_all(x, &delta);
-            let c = cost(p, &candidate, on, w, &mut rows);
+            let c = cost(p, &candidate, on, w, &mut trial);
             if c <= current {
                 let gain = current - c;
                 *x = candidate;
                 current = c;
+                std::mem::swap(&mut rows, &mut trial);
                 lambda = (lambda * 0.3).max(1e-12);
                 improved = true;
                 if gain <= 1e-10 * (1.0 + current) || delta.amax() < 1e-10 {
@@ -102,4 +109,17 @@ pub fn m_step(
         }
     }
     MStepReport { cost: current }
+}
+
+/// How many rows `relation_rows` gives a candidate (both directions).
+fn row_count(p: &Problem, c: &Candidate) -> usize {
+    let (ta, tb) = (p.type_of(c.a), p.type_of(c.b));
+    match c.kind() {
+        RelationKind::Coplanar => {
+            ta.planes[c.pair.fa].samples.len() + tb.planes[c.pair.fb].samples.len()
+        }
+        RelationKind::Colinear => {
+            3 * (ta.axes[c.pair.fa].samples.len() + tb.axes[c.pair.fb].samples.len())
+        }
+    }
 }
