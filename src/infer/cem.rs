@@ -28,6 +28,9 @@ pub struct CemOutcome {
     pub banned: Vec<bool>,
     pub iterations: usize,
     pub settled: bool,
+    /// Each part's pose covariance given the chosen relations (`posterior_of`), kept
+    /// while neither its relations nor the poses they involve change.
+    pub noise: Vec<Option<PartNoise>>,
 }
 
 pub fn observation_noise(p: &Problem) -> Vec<PartNoise> {
@@ -180,6 +183,7 @@ pub fn run(p: &Problem, opts: &Options, prior: Prior, cache: &mut CompatCache) -
         graph,
         iterations: 0,
         settled: false,
+        noise: vec![None; p.n()],
     };
     // Parts enter in demonstration order, as they did on the table, each judged against
     // poses the earlier relations have already sharpened instead of all at once against
@@ -206,17 +210,28 @@ pub fn admit(
     prior: Prior,
     opts: &Options,
 ) {
+    s.noise.resize(p.n(), None);
     enter_part(
         p,
         &s.graph,
         &mut s.poses,
         &mut s.on,
         &s.banned,
+        &mut s.noise,
         active,
         k,
         prior,
         opts,
     );
+    // Part k moved and took relations: its partners' covariances are stale.
+    s.noise[k] = None;
+    for &c in s.graph.of_part(k) {
+        if s.on[c] {
+            let cand = &s.graph.candidates[c];
+            s.noise[cand.a] = None;
+            s.noise[cand.b] = None;
+        }
+    }
     let strained = s.graph.candidates.iter().zip(&s.on).any(|(c, &o)| {
         o && (c.a == k || c.b == k) && p.relation_residual(c, &s.poses) > opts.inconsistent_mm
     });
@@ -230,12 +245,14 @@ pub fn admit(
             30,
         );
         repair(&sub, &s.graph, &mut s.poses, &mut s.on, &mut s.banned, opts);
+        s.noise.fill(None);
     }
 }
 
 /// Global CEM rounds over every part until the classification stops changing.
 pub fn settle(p: &Problem, s: &mut CemOutcome, prior: Prior, opts: &Options) {
     s.settled = false;
+    s.noise.fill(None);
     for _ in 0..opts.max_cem_iterations {
         s.iterations += 1;
         if !round(
@@ -266,6 +283,7 @@ fn enter_part(
     x: &mut [Pose],
     on: &mut [bool],
     banned: &[bool],
+    noise: &mut [Option<PartNoise>],
     active: &[bool],
     k: usize,
     prior: Prior,
@@ -295,7 +313,8 @@ fn enter_part(
         let j = if cand.a == k { cand.b } else { cand.a };
         if world[j].is_none() {
             world[j] = Some(WorldFeatures::new(p.type_of(j), &x[j]));
-            others[j] = posterior_of(p, graph, x, on, opts, j, &mut rows);
+            others[j] =
+                *noise[j].get_or_insert_with(|| posterior_of(p, graph, x, on, opts, j, &mut rows));
             factors[j] = CovFactor::of(&others[j].cov);
         }
     }
