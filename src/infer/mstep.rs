@@ -3,7 +3,7 @@
 //! observation of its sample residuals with standard deviation `sigma_rel`.
 
 use super::problem::Problem;
-use super::sparse::BlockSym;
+use super::sparse::{BlockSym, FactorCache};
 use crate::geometry::{Pose, RelationKind, Row};
 use crate::graph::Candidate;
 use nalgebra::DVector;
@@ -71,6 +71,7 @@ pub fn m_step(
         return MStepReport { cost: current };
     }
     let mut g = DVector::zeros(n);
+    let mut factor = FactorCache::default();
     for _ in 0..max_iter {
         let mut h = BlockSym::new(p.nvars);
         g.fill(0.0);
@@ -83,7 +84,7 @@ pub fn m_step(
         }
         let mut improved = false;
         for _ in 0..10 {
-            let Some(step) = h.solve_damped(&g, lambda, 0.0) else {
+            let Some(step) = h.solve_damped_cached(&g, lambda, 0.0, &mut factor) else {
                 lambda *= 10.0;
                 continue;
             };

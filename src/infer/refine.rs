@@ -19,7 +19,7 @@
 
 use super::mstep::m_step;
 use super::problem::Problem;
-use super::sparse::{csc_from_triplets, BlockSym};
+use super::sparse::{csc_from_triplets, BlockSym, FactorCache};
 use crate::geometry::{Pose, RelationKind, Row};
 use crate::graph::Candidate;
 use clarabel::solver::{
@@ -146,7 +146,12 @@ fn residuals(p: &Problem, x: &[Pose], cons: &[Candidate]) -> Vec<f64> {
 /// The restoration step δc = argmin ‖J δ + f‖² + μ‖δ‖², μ tiny, and the objective's
 /// gradient with its part in the constraints' row space taken off, g − Jᵀz with z the
 /// least-squares multipliers, both from one factorisation of the sparse normal equations.
-fn restoration(nvars: usize, lin: &Linearised, g: &DVector<f64>) -> (DVector<f64>, DVector<f64>) {
+fn restoration(
+    nvars: usize,
+    lin: &Linearised,
+    g: &DVector<f64>,
+    factor: &mut FactorCache,
+) -> (DVector<f64>, DVector<f64>) {
     let mut jtj = BlockSym::new(nvars);
     let mut jtf = DVector::zeros(6 * nvars);
     for ((a, ja, b, jb), f) in lin.blocks.iter().zip(&lin.f) {
@@ -160,7 +165,7 @@ fn restoration(nvars: usize, lin: &Linearised, g: &DVector<f64>) -> (DVector<f64
     }
     let mu = 1e-12 * jtj.max_diagonal().max(1.0);
     let mut sol = [jtf, g.clone()];
-    if jtj.solve_damped_many(&mut sol, 0.0, mu).is_none() {
+    if jtj.solve_damped_many(&mut sol, 0.0, mu, factor).is_none() {
         return (DVector::zeros(6 * nvars), g.clone());
     }
     let [dc, y] = sol;
@@ -244,6 +249,7 @@ pub fn refine(p: &Problem, x0: &[Pose], cons: &[Candidate], max_iter: usize) -> 
     }
     let mut history: Vec<f64> = Vec::new();
     let mut last_step = f64::INFINITY;
+    let mut factor = FactorCache::default();
     for _ in 0..max_iter {
         iterations += 1;
         let lin = compress(p, &x, cons);
@@ -258,7 +264,7 @@ pub fn refine(p: &Problem, x0: &[Pose], cons: &[Candidate], max_iter: usize) -> 
         // KKT residual. Posed with g itself, redundant rows (relations repeating each
         // other around cycles of parts) take multipliers of 1e8 and the step jitters at
         // 1e-5 mm forever.
-        let (dc, q) = restoration(p.nvars, &lin, &g);
+        let (dc, q) = restoration(p.nvars, &lin, &g, &mut factor);
         let pm = h.to_csc_upper(&[]);
         let am = csc_from_triplets(m, n, &lin.rows);
         let mut b = vec![0.0; m];
@@ -307,7 +313,7 @@ pub fn refine(p: &Problem, x0: &[Pose], cons: &[Candidate], max_iter: usize) -> 
     // Polish with pure restoration steps: they make the constraints exact to rounding.
     for _ in 0..3 {
         let lin = compress(p, &x, cons);
-        let (dc, _) = restoration(p.nvars, &lin, &DVector::zeros(n));
+        let (dc, _) = restoration(p.nvars, &lin, &DVector::zeros(n), &mut factor);
         let trial = p.retract_all(&x, &dc);
         let (before, after) = (
             residuals(p, &x, cons).iter().cloned().fold(0.0, f64::max),

@@ -36,6 +36,13 @@ impl Hasher for IndexHasher {
 pub(super) type IndexMap<K, V> = HashMap<K, V, BuildHasherDefault<IndexHasher>>;
 type BlockMap = IndexMap<(usize, usize), Matrix6<f64>>;
 
+/// A sparse factorisation kept for the next system of the same block pattern.
+#[derive(Default)]
+pub struct FactorCache {
+    pattern: Vec<(usize, usize)>,
+    factor: Option<QDLDLFactorisation<f64>>,
+}
+
 /// Up to this many blocks a dense Cholesky is cheaper than ordering and sparse LDLᵀ.
 const DENSE_BLOCKS: usize = 16;
 
@@ -136,16 +143,36 @@ impl BlockSym {
 
     /// Solve (A + λ·(diag(A) + 1) + μ·I) x = b, A positive semidefinite; None when the
     /// factorisation fails.
+    #[cfg(test)]
     pub fn solve_damped(&self, b: &DVector<f64>, lambda: f64, mu: f64) -> Option<DVector<f64>> {
+        self.solve_damped_cached(b, lambda, mu, &mut FactorCache::default())
+    }
+
+    /// `solve_damped` reusing `cache`'s ordering and symbolic analysis when this system
+    /// has the sparsity pattern of the one it last factorised (an M-step's iterations and
+    /// damping retries all do), and keeping this one's for the next.
+    pub fn solve_damped_cached(
+        &self,
+        b: &DVector<f64>,
+        lambda: f64,
+        mu: f64,
+        cache: &mut FactorCache,
+    ) -> Option<DVector<f64>> {
         let mut x = [b.clone()];
-        self.solve_damped_many(&mut x, lambda, mu)?;
+        self.solve_damped_many(&mut x, lambda, mu, cache)?;
         let [x] = x;
         Some(x)
     }
 
-    /// `solve_damped` for several right-hand sides with one factorisation, each solved in
-    /// place; None when the factorisation fails or a solution is not finite.
-    pub fn solve_damped_many(&self, bs: &mut [DVector<f64>], lambda: f64, mu: f64) -> Option<()> {
+    /// `solve_damped_cached` for several right-hand sides with one factorisation, each
+    /// solved in place; None when the factorisation fails or a solution is not finite.
+    pub fn solve_damped_many(
+        &self,
+        bs: &mut [DVector<f64>],
+        lambda: f64,
+        mu: f64,
+        cache: &mut FactorCache,
+    ) -> Option<()> {
         let extra: Vec<f64> = self
             .diagonal()
             .iter()
@@ -160,7 +187,26 @@ impl BlockSym {
                 full.blocks.entry((k, k)).or_insert_with(Matrix6::zeros);
             }
             let a = full.to_csc_upper(&extra);
-            let mut f = QDLDLFactorisation::new(&a, None).ok()?;
+            let mut pattern: Vec<(usize, usize)> = full.blocks.keys().copied().collect();
+            pattern.sort_unstable();
+            // The same pattern gives the same ordering and analysis, so refactoring the
+            // new values gives what a fresh factorisation would.
+            let f = match &mut cache.factor {
+                Some(f) if cache.pattern == pattern => {
+                    let all: Vec<usize> = (0..a.nzval.len()).collect();
+                    f.update_values(&all, &a.nzval);
+                    if f.refactor().is_err() {
+                        cache.factor = None;
+                        return None;
+                    }
+                    f
+                }
+                _ => {
+                    cache.factor = None;
+                    cache.pattern = pattern;
+                    cache.factor.insert(QDLDLFactorisation::new(&a, None).ok()?)
+                }
+            };
             for b in bs.iter_mut() {
                 f.solve(b.as_mut_slice());
             }
