@@ -52,7 +52,7 @@ pub fn tau(opts: &Options, kind: RelationKind) -> f64 {
     }
 }
 
-fn information(p: &Problem, i: usize) -> Matrix6<f64> {
+pub(super) fn information(p: &Problem, i: usize) -> Matrix6<f64> {
     let (t, r) = (p.sigma_t[i].powi(-2), p.sigma_r[i].powi(-2));
     Matrix6::from_diagonal(&nalgebra::Vector6::new(t, t, t, r, r, r))
 }
@@ -220,6 +220,7 @@ pub fn admit(
         &mut s.noise,
         active,
         k,
+        None,
         prior,
         opts,
     );
@@ -232,6 +233,15 @@ pub fn admit(
             s.noise[cand.b] = None;
         }
     }
+    relieve(p, s, active, k, opts);
+    if opts.revise {
+        super::revise::revise(p, s, active, k, prior, opts);
+    }
+}
+
+/// When part k's fit, the others held, leaves one of its relations unsatisfied, the others
+/// move too, in a joint fit and repair.
+pub(super) fn relieve(p: &Problem, s: &mut CemOutcome, active: &[bool], k: usize, opts: &Options) {
     let strained = s.graph.candidates.iter().zip(&s.on).any(|(c, &o)| {
         o && (c.a == k || c.b == k) && p.relation_residual(c, &s.poses) > opts.inconsistent_mm
     });
@@ -277,7 +287,7 @@ pub fn settle(p: &Problem, s: &mut CemOutcome, prior: Prior, opts: &Options) {
 /// so that of a screw whose head sits on a stick and whose tip ends 2 mm under the plate,
 /// whichever contact fits best is taken and the other is then seen to be 2 mm off.
 #[allow(clippy::too_many_arguments)]
-fn enter_part(
+pub(super) fn enter_part(
     p: &Problem,
     graph: &Graph,
     x: &mut [Pose],
@@ -286,6 +296,7 @@ fn enter_part(
     noise: &mut [Option<PartNoise>],
     active: &[bool],
     k: usize,
+    forced: Option<usize>,
     prior: Prior,
     opts: &Options,
 ) {
@@ -324,6 +335,21 @@ fn enter_part(
     // The constraints the last refit of part k had: a relation that leaves them as they
     // were (one implied by those taken) is added without refitting.
     let mut fitted: Vec<Candidate> = Vec::new();
+    if let Some(c) = forced {
+        // A relation the part is known to take (see `revise`): fitted first, the rest
+        // judged against the pose it gives.
+        taken.push(c);
+        on[c] = true;
+        let rels = [graph.candidates[c]];
+        let mut xs = x.to_vec();
+        m_step(&local, &mut xs, &rels, opts.sigma_rel, 30);
+        fitted = super::classes::spanning(&local, &rels);
+        x[k] = xs[k];
+        let other = if rels[0].a == k { rels[0].b } else { rels[0].a };
+        rows.clear();
+        p.relation_rows(&rels[0], x, &mut rows);
+        info += relation_information(&rows, rels[0].a == k, &factors[other], opts.sigma_rel);
+    }
     loop {
         let wk = WorldFeatures::new(p.type_of(k), &x[k]);
         let nk = PartNoise {
@@ -389,7 +415,7 @@ fn enter_part(
 
 /// Part `j`'s pose covariance given the chosen relations: `posterior` for one part, from
 /// the relations touching it, summed in the same order.
-fn posterior_of(
+pub(super) fn posterior_of(
     p: &Problem,
     graph: &Graph,
     x: &[Pose],
@@ -492,7 +518,7 @@ fn round(
     true
 }
 
-fn chosen(graph: &Graph, on: &[bool]) -> Vec<Candidate> {
+pub(super) fn chosen(graph: &Graph, on: &[bool]) -> Vec<Candidate> {
     graph
         .candidates
         .iter()

@@ -13,6 +13,7 @@ mod mstep;
 mod problem;
 mod rdv;
 mod refine;
+mod revise;
 mod sparse;
 
 pub use incremental::Incremental;
@@ -66,6 +67,9 @@ pub struct Options {
     /// Leave off candidates that would make solids interpenetrate (`graph::contact`); not
     /// in the paper, so the paper's AG is this set to false.
     pub contact_prior: bool,
+    /// Let a new part's relation that its partner's relations rule out reopen the
+    /// partner's relations (`revise`). Off: measured and left out (docs/results.md).
+    pub revise: bool,
 }
 
 impl Default for Options {
@@ -81,6 +85,7 @@ impl Default for Options {
             max_sqp_iterations: 30,
             inconsistent_mm: 0.02,
             contact_prior: true,
+            revise: false,
         }
     }
 }
