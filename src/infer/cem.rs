@@ -30,7 +30,16 @@ pub struct CemOutcome {
     pub settled: bool,
     /// Each part's pose covariance given the chosen relations (`posterior_of`), kept
     /// while neither its relations nor the poses they involve change.
-    pub noise: Vec<Option<PartNoise>>,
+    pub noise: Vec<Option<Posterior>>,
+}
+
+/// A part's posterior information (observation and chosen relations, summed in candidate
+/// order up to candidate `last`) and the covariance it gives.
+#[derive(Debug, Clone, Copy)]
+pub struct Posterior {
+    info: Matrix6<f64>,
+    last: Option<usize>,
+    pub noise: PartNoise,
 }
 
 pub fn observation_noise(p: &Problem) -> Vec<PartNoise> {
@@ -224,13 +233,46 @@ pub fn admit(
         prior,
         opts,
     );
-    // Part k moved and took relations: its partners' covariances are stale.
+    // Part k moved and took relations. A partner's other relations and pose are as they
+    // were, so its information only gains k's relations; summed after the ones it holds
+    // (they come later in candidate order), it is what a fresh sum would give.
     s.noise[k] = None;
+    let w = 1.0 / opts.sigma_rel.powi(2);
+    let mut rows: Vec<Row> = Vec::new();
+    let mut touched: Vec<usize> = Vec::new();
     for &c in s.graph.of_part(k) {
-        if s.on[c] {
-            let cand = &s.graph.candidates[c];
-            s.noise[cand.a] = None;
-            s.noise[cand.b] = None;
+        if !s.on[c] {
+            continue;
+        }
+        let cand = s.graph.candidates[c];
+        let j = if cand.a == k { cand.b } else { cand.a };
+        if p.var[j].is_none() {
+            continue;
+        }
+        let Some(post) = s.noise[j].as_mut() else {
+            continue;
+        };
+        if post.last.is_some_and(|l| l >= c) {
+            s.noise[j] = None;
+            continue;
+        }
+        rows.clear();
+        p.relation_rows(&cand, &s.poses, &mut rows);
+        for r in &rows {
+            if cand.a == j {
+                post.info += w * r.ja.transpose() * r.ja;
+            } else {
+                post.info += w * r.jb.transpose() * r.jb;
+            }
+        }
+        post.last = Some(c);
+        touched.push(j);
+    }
+    for j in touched {
+        if let Some(post) = s.noise[j].as_mut() {
+            post.noise = PartNoise {
+                cov: post.info.try_inverse().unwrap_or_else(Matrix6::zeros),
+            };
         }
     }
     relieve(p, s, active, k, opts);
@@ -293,7 +335,7 @@ pub(super) fn enter_part(
     x: &mut [Pose],
     on: &mut [bool],
     banned: &[bool],
-    noise: &mut [Option<PartNoise>],
+    noise: &mut [Option<Posterior>],
     active: &[bool],
     k: usize,
     forced: Option<usize>,
@@ -324,8 +366,9 @@ pub(super) fn enter_part(
         let j = if cand.a == k { cand.b } else { cand.a };
         if world[j].is_none() {
             world[j] = Some(WorldFeatures::new(p.type_of(j), &x[j]));
-            others[j] =
-                *noise[j].get_or_insert_with(|| posterior_of(p, graph, x, on, opts, j, &mut rows));
+            others[j] = noise[j]
+                .get_or_insert_with(|| posterior_sum(p, graph, x, on, opts, j, &mut rows))
+                .noise;
             factors[j] = CovFactor::of(&others[j].cov);
         }
     }
@@ -424,11 +467,28 @@ pub(super) fn posterior_of(
     j: usize,
     rows: &mut Vec<Row>,
 ) -> PartNoise {
+    posterior_sum(p, graph, x, on, opts, j, rows).noise
+}
+
+fn posterior_sum(
+    p: &Problem,
+    graph: &Graph,
+    x: &[Pose],
+    on: &[bool],
+    opts: &Options,
+    j: usize,
+    rows: &mut Vec<Row>,
+) -> Posterior {
     if p.var[j].is_none() {
-        return PartNoise::fixed();
+        return Posterior {
+            info: Matrix6::zeros(),
+            last: None,
+            noise: PartNoise::fixed(),
+        };
     }
     let w = 1.0 / opts.sigma_rel.powi(2);
     let mut total = information(p, j);
+    let mut last = None;
     for &k in graph.of_part(j) {
         if !on[k] {
             continue;
@@ -443,9 +503,14 @@ pub(super) fn posterior_of(
                 total += w * r.jb.transpose() * r.jb;
             }
         }
+        last = Some(k);
     }
-    PartNoise {
-        cov: total.try_inverse().unwrap_or_else(Matrix6::zeros),
+    Posterior {
+        info: total,
+        last,
+        noise: PartNoise {
+            cov: total.try_inverse().unwrap_or_else(Matrix6::zeros),
+        },
     }
 }
 
