@@ -28,6 +28,18 @@ pub struct CemOutcome {
     pub banned: Vec<bool>,
     pub iterations: usize,
     pub settled: bool,
+    /// Each part's pose covariance given the chosen relations (`posterior_of`), kept
+    /// while neither its relations nor the poses they involve change.
+    pub noise: Vec<Option<Posterior>>,
+}
+
+/// A part's posterior information (observation and chosen relations, summed in candidate
+/// order up to candidate `last`) and the covariance it gives.
+#[derive(Debug, Clone, Copy)]
+pub struct Posterior {
+    info: Matrix6<f64>,
+    last: Option<usize>,
+    pub noise: PartNoise,
 }
 
 pub fn observation_noise(p: &Problem) -> Vec<PartNoise> {
@@ -49,7 +61,7 @@ pub fn tau(opts: &Options, kind: RelationKind) -> f64 {
     }
 }
 
-fn information(p: &Problem, i: usize) -> Matrix6<f64> {
+pub(super) fn information(p: &Problem, i: usize) -> Matrix6<f64> {
     let (t, r) = (p.sigma_t[i].powi(-2), p.sigma_r[i].powi(-2));
     Matrix6::from_diagonal(&nalgebra::Vector6::new(t, t, t, r, r, r))
 }
@@ -180,6 +192,7 @@ pub fn run(p: &Problem, opts: &Options, prior: Prior, cache: &mut CompatCache) -
         graph,
         iterations: 0,
         settled: false,
+        noise: vec![None; p.n()],
     };
     // Parts enter in demonstration order, as they did on the table, each judged against
     // poses the earlier relations have already sharpened instead of all at once against
@@ -206,17 +219,71 @@ pub fn admit(
     prior: Prior,
     opts: &Options,
 ) {
+    s.noise.resize(p.n(), None);
     enter_part(
         p,
         &s.graph,
         &mut s.poses,
         &mut s.on,
         &s.banned,
+        &mut s.noise,
         active,
         k,
+        None,
         prior,
         opts,
     );
+    // Part k moved and took relations. A partner's other relations and pose are as they
+    // were, so its information only gains k's relations; summed after the ones it holds
+    // (they come later in candidate order), it is what a fresh sum would give.
+    s.noise[k] = None;
+    let w = 1.0 / opts.sigma_rel.powi(2);
+    let mut rows: Vec<Row> = Vec::new();
+    let mut touched: Vec<usize> = Vec::new();
+    for &c in s.graph.of_part(k) {
+        if !s.on[c] {
+            continue;
+        }
+        let cand = s.graph.candidates[c];
+        let j = if cand.a == k { cand.b } else { cand.a };
+        if p.var[j].is_none() {
+            continue;
+        }
+        let Some(post) = s.noise[j].as_mut() else {
+            continue;
+        };
+        if post.last.is_some_and(|l| l >= c) {
+            s.noise[j] = None;
+            continue;
+        }
+        rows.clear();
+        p.relation_rows(&cand, &s.poses, &mut rows);
+        for r in &rows {
+            if cand.a == j {
+                post.info += w * r.ja.transpose() * r.ja;
+            } else {
+                post.info += w * r.jb.transpose() * r.jb;
+            }
+        }
+        post.last = Some(c);
+        touched.push(j);
+    }
+    for j in touched {
+        if let Some(post) = s.noise[j].as_mut() {
+            post.noise = PartNoise {
+                cov: post.info.try_inverse().unwrap_or_else(Matrix6::zeros),
+            };
+        }
+    }
+    relieve(p, s, active, k, opts);
+    if opts.revise {
+        super::revise::revise(p, s, active, k, prior, opts);
+    }
+}
+
+/// When part k's fit, the others held, leaves one of its relations unsatisfied, the others
+/// move too, in a joint fit and repair.
+pub(super) fn relieve(p: &Problem, s: &mut CemOutcome, active: &[bool], k: usize, opts: &Options) {
     let strained = s.graph.candidates.iter().zip(&s.on).any(|(c, &o)| {
         o && (c.a == k || c.b == k) && p.relation_residual(c, &s.poses) > opts.inconsistent_mm
     });
@@ -230,12 +297,14 @@ pub fn admit(
             30,
         );
         repair(&sub, &s.graph, &mut s.poses, &mut s.on, &mut s.banned, opts);
+        s.noise.fill(None);
     }
 }
 
 /// Global CEM rounds over every part until the classification stops changing.
 pub fn settle(p: &Problem, s: &mut CemOutcome, prior: Prior, opts: &Options) {
     s.settled = false;
+    s.noise.fill(None);
     for _ in 0..opts.max_cem_iterations {
         s.iterations += 1;
         if !round(
@@ -260,44 +329,70 @@ pub fn settle(p: &Problem, s: &mut CemOutcome, prior: Prior, opts: &Options) {
 /// so that of a screw whose head sits on a stick and whose tip ends 2 mm under the plate,
 /// whichever contact fits best is taken and the other is then seen to be 2 mm off.
 #[allow(clippy::too_many_arguments)]
-fn enter_part(
+pub(super) fn enter_part(
     p: &Problem,
     graph: &Graph,
     x: &mut [Pose],
     on: &mut [bool],
     banned: &[bool],
+    noise: &mut [Option<Posterior>],
     active: &[bool],
     k: usize,
+    forced: Option<usize>,
     prior: Prior,
     opts: &Options,
 ) {
-    let others = posterior(p, graph, x, on, opts);
-    let world: Vec<Option<WorldFeatures>> = (0..p.n())
-        .map(|i| (active[i] && i != k).then(|| WorldFeatures::new(p.type_of(i), &x[i])))
-        .collect();
-    let mut mine: Vec<usize> = (0..graph.candidates.len())
+    let mut mine: Vec<usize> = graph
+        .of_part(k)
+        .iter()
+        .copied()
         .filter(|&c| {
             let cand = &graph.candidates[c];
             !banned[c]
                 && (!opts.contact_prior || graph.plausible[c])
-                && (cand.a == k || cand.b == k)
                 && active[cand.a]
                 && active[cand.b]
         })
         .collect();
-    // Square-root factors of the partners' covariances, each computed once.
-    let mut factors: Vec<CovFactor> = vec![CovFactor(None); p.n()];
+    // Only the partners' poses, covariances and their square-root factors are needed:
+    // each computed once, from the relations touching that partner alone.
+    let n = p.n();
+    let mut others: Vec<PartNoise> = vec![PartNoise::fixed(); n];
+    let mut world: Vec<Option<WorldFeatures>> = vec![None; n];
+    let mut factors: Vec<CovFactor> = vec![CovFactor(None); n];
+    let mut rows: Vec<Row> = Vec::new();
     for &c in &mine {
         let cand = &graph.candidates[c];
         let j = if cand.a == k { cand.b } else { cand.a };
-        if factors[j].0.is_none() {
+        if world[j].is_none() {
+            world[j] = Some(WorldFeatures::new(p.type_of(j), &x[j]));
+            others[j] = noise[j]
+                .get_or_insert_with(|| posterior_sum(p, graph, x, on, opts, j, &mut rows))
+                .noise;
             factors[j] = CovFactor::of(&others[j].cov);
         }
     }
     let local = p.only_free(k);
     let mut taken: Vec<usize> = Vec::new();
     let mut info = information(p, k);
-    let mut rows: Vec<Row> = Vec::new();
+    // The constraints the last refit of part k had: a relation that leaves them as they
+    // were (one implied by those taken) is added without refitting.
+    let mut fitted: Vec<Candidate> = Vec::new();
+    if let Some(c) = forced {
+        // A relation the part is known to take (see `revise`): fitted first, the rest
+        // judged against the pose it gives.
+        taken.push(c);
+        on[c] = true;
+        let rels = [graph.candidates[c]];
+        let mut xs = x.to_vec();
+        m_step(&local, &mut xs, &rels, opts.sigma_rel, 30);
+        fitted = super::classes::spanning(&local, &rels);
+        x[k] = xs[k];
+        let other = if rels[0].a == k { rels[0].b } else { rels[0].a };
+        rows.clear();
+        p.relation_rows(&rels[0], x, &mut rows);
+        info += relation_information(&rows, rels[0].a == k, &factors[other], opts.sigma_rel);
+    }
     loop {
         let wk = WorldFeatures::new(p.type_of(k), &x[k]);
         let nk = PartNoise {
@@ -336,8 +431,20 @@ fn enter_part(
         taken.push(c);
         on[c] = true;
         let rels: Vec<Candidate> = taken.iter().map(|&t| graph.candidates[t]).collect();
+        let cons = super::classes::spanning(&local, &rels);
+        if cons == fitted {
+            // The pose stays where the same constraints put it, so only the new relation's
+            // information is new.
+            let r = &graph.candidates[c];
+            rows.clear();
+            p.relation_rows(r, x, &mut rows);
+            let other = if r.a == k { r.b } else { r.a };
+            info += relation_information(&rows, r.a == k, &factors[other], opts.sigma_rel);
+            continue;
+        }
         let mut xs = x.to_vec();
         m_step(&local, &mut xs, &rels, opts.sigma_rel, 30);
+        fitted = cons;
         x[k] = xs[k];
         info = information(p, k);
         for r in &rels {
@@ -346,6 +453,64 @@ fn enter_part(
             let other = if r.a == k { r.b } else { r.a };
             info += relation_information(&rows, r.a == k, &factors[other], opts.sigma_rel);
         }
+    }
+}
+
+/// Part `j`'s pose covariance given the chosen relations: `posterior` for one part, from
+/// the relations touching it, summed in the same order.
+pub(super) fn posterior_of(
+    p: &Problem,
+    graph: &Graph,
+    x: &[Pose],
+    on: &[bool],
+    opts: &Options,
+    j: usize,
+    rows: &mut Vec<Row>,
+) -> PartNoise {
+    posterior_sum(p, graph, x, on, opts, j, rows).noise
+}
+
+fn posterior_sum(
+    p: &Problem,
+    graph: &Graph,
+    x: &[Pose],
+    on: &[bool],
+    opts: &Options,
+    j: usize,
+    rows: &mut Vec<Row>,
+) -> Posterior {
+    if p.var[j].is_none() {
+        return Posterior {
+            info: Matrix6::zeros(),
+            last: None,
+            noise: PartNoise::fixed(),
+        };
+    }
+    let w = 1.0 / opts.sigma_rel.powi(2);
+    let mut total = information(p, j);
+    let mut last = None;
+    for &k in graph.of_part(j) {
+        if !on[k] {
+            continue;
+        }
+        let c = &graph.candidates[k];
+        rows.clear();
+        p.relation_rows(c, x, rows);
+        for r in rows.iter() {
+            if c.a == j {
+                total += w * r.ja.transpose() * r.ja;
+            } else {
+                total += w * r.jb.transpose() * r.jb;
+            }
+        }
+        last = Some(k);
+    }
+    Posterior {
+        info: total,
+        last,
+        noise: PartNoise {
+            cov: total.try_inverse().unwrap_or_else(Matrix6::zeros),
+        },
     }
 }
 
@@ -418,7 +583,7 @@ fn round(
     true
 }
 
-fn chosen(graph: &Graph, on: &[bool]) -> Vec<Candidate> {
+pub(super) fn chosen(graph: &Graph, on: &[bool]) -> Vec<Candidate> {
     graph
         .candidates
         .iter()
