@@ -11,6 +11,7 @@ mod live;
 pub mod notify;
 mod programmer;
 mod run;
+mod sending;
 pub mod station;
 
 pub use programmer::CellProgrammer;

@@ -15,12 +15,12 @@ use tracing::{error, info, info_span, warn};
 use super::camera::{self, prune_references, CameraEvent, CameraSetup, Restart};
 use super::config::{parse_daemon_config, DaemonConfig, Env, FinishTrigger};
 use super::control::{self, Command, Request, Response};
-use super::journal::{write_atomically, Entry};
 use super::notify::Notifier;
-use super::station::{describe, Phase, SendState, Station, StationError};
+use super::sending::{executed, finish, send_pending_if_safe, Ctx, Executed, RetryPolicy};
+use super::station::{describe, Phase, Station, StationError};
 use crate::catalog::{parse_catalog, Catalog};
 use crate::frames::FrameCounters;
-use crate::scene::{write_result, InferenceResult, ScenePart};
+use crate::scene::{InferenceResult, ScenePart};
 use std::sync::atomic::AtomicBool;
 
 #[derive(Debug, thiserror::Error)]
@@ -171,12 +171,6 @@ fn load(path: &Path, env: &Env) -> Result<Loaded, DaemonError> {
         table_z,
         classifier,
     })
-}
-
-/// What finished sending a program reports back to the loop.
-struct Executed {
-    demo: String,
-    result: Result<String, ExecError>,
 }
 
 /// Runs the daemon until SIGTERM or SIGINT.
@@ -426,16 +420,6 @@ pub async fn run(config_path: &Path) -> Result<(), DaemonError> {
     Ok(())
 }
 
-struct Ctx<'a> {
-    programmer: Option<Arc<dyn Programmer>>,
-    exec_tx: mpsc::Sender<Executed>,
-    sending: &'a mut bool,
-    /// When to try a module again that did not reach the controller.
-    retry_at: &'a mut Option<Instant>,
-    backoff: &'a mut Duration,
-    live: Option<super::live::LiveHandle>,
-}
-
 fn add_part(
     station: &mut Station,
     part: super::journal::ObservedPart,
@@ -563,184 +547,4 @@ fn reload(loaded: &mut Loaded, path: &Path, env: &Env) -> Response {
         }
         Err(e) => Response::err(format!("configuration rejected, the old one stays: {e}")),
     }
-}
-
-fn finish(st: &mut Station, ctx: &mut Ctx) -> Response {
-    let _span = info_span!("finish", demo = %st.demo).entered();
-    if st.parts().is_empty() {
-        return Response::err("nothing to finish: the demonstration has no part");
-    }
-    if *ctx.sending {
-        return Response::err("already finished; the program is being sent");
-    }
-    // A finished demonstration whose module did not run through: the operator's finish
-    // sends the same module again (it is never re-planned behind their back).
-    if let Some(p) = st.pending_program.clone() {
-        if st.phase == Phase::Finished {
-            return match std::fs::read_to_string(&p.path) {
-                Ok(text) => {
-                    let program = Program {
-                        module: p.module.clone(),
-                        entry: p.entry.clone(),
-                        text,
-                        steps: None,
-                    };
-                    match start_execution(st, ctx, program) {
-                        Ok(()) => Response::ok(format!("{} sent again", p.module)),
-                        Err(e) => Response::err(e),
-                    }
-                }
-                Err(e) => Response::err(format!("{}: {e}", p.path)),
-            };
-        }
-    }
-    let result = match st.finish() {
-        Ok(r) => r,
-        Err(e) => return Response::err(e.to_string()),
-    };
-    let dir = st.state_dir().join("programs");
-    let result_path = dir.join(format!("{}.result.json", st.demo));
-    if let Err(e) = write_atomically(&result_path, write_result(&result).as_bytes()) {
-        return Response::err(format!("{}: {e}", result_path.display()));
-    }
-    info!(
-        relations = result.relations.len(),
-        converged = result.converged,
-        path = %result_path.display(),
-        "refined"
-    );
-    let Some(programmer) = ctx.programmer.clone() else {
-        return Response::ok(format!("refined: {}", result_path.display()));
-    };
-    let demo = st.demo.clone();
-    let planned = programmer.program(&result, st.catalog(), &demo);
-    if let Some(l) = &ctx.live {
-        l.planned(planned.as_ref().map_err(String::as_str));
-    }
-    let program = match planned {
-        Ok(m) => m,
-        Err(detail) => {
-            let _ = st.record(Entry::Failed {
-                stage: "plan".into(),
-                detail: detail.clone(),
-            });
-            return Response::err(format!("no program: {detail}"));
-        }
-    };
-    let path = dir.join(format!("{}.mod", program.module));
-    if let Err(e) = write_atomically(&path, program.text.as_bytes()) {
-        return Response::err(format!("{}: {e}", path.display()));
-    }
-    if let Err(e) = st.record(Entry::Program {
-        module: program.module.clone(),
-        entry: program.entry.clone(),
-        path: path.display().to_string(),
-        bytes: program.text.len(),
-    }) {
-        return Response::err(e.to_string());
-    }
-    let module = program.module.clone();
-    match start_execution(st, ctx, program) {
-        Ok(()) => Response::ok(format!("{module} written to {} and sent", path.display())),
-        Err(e) => Response::err(e),
-    }
-}
-
-/// Journals that the module goes out (so a crash from here on is known to be uncertain),
-/// then sends it in the background.
-fn start_execution(st: &mut Station, ctx: &mut Ctx, program: Program) -> Result<(), String> {
-    let Some(programmer) = ctx.programmer.clone() else {
-        return Err("no controller in this configuration".into());
-    };
-    st.record(Entry::Sending {
-        module: program.module.clone(),
-    })
-    .map_err(|e| e.to_string())?;
-    *ctx.sending = true;
-    *ctx.retry_at = None;
-    let tx = ctx.exec_tx.clone();
-    let demo = st.demo.clone();
-    let live = ctx.live.clone();
-    let (events, generation): (ExecEvents, u64) = match &live {
-        Some(l) => (l.sending(&program), l.generation()),
-        None => (Box::new(|_| {}), 0),
-    };
-    tokio::spawn(async move {
-        let result = programmer.execute(program, events).await;
-        if let Some(l) = &live {
-            l.executed(generation, &result);
-        }
-        let _ = tx.send(Executed { demo, result }).await;
-    });
-    Ok(())
-}
-
-/// Sends the pending module when that is known to be safe: not sent yet, or every earlier
-/// attempt failed before the controller took it.
-fn send_pending_if_safe(st: &mut Station, ctx: &mut Ctx) {
-    let Some(p) = st.pending_program.clone() else {
-        return;
-    };
-    match p.state {
-        SendState::NotSent | SendState::Retry => {}
-        SendState::Uncertain => {
-            warn!(
-                module = %p.module,
-                "the daemon stopped while this module was being sent: it may have run. \
-                 Check the controller, then `teachcell ctl finish` sends it again, or `ctl reset`"
-            );
-            return;
-        }
-        SendState::Failed => return,
-    }
-    match std::fs::read_to_string(&p.path) {
-        Ok(text) => {
-            info!(module = %p.module, "sending the pending module");
-            let program = Program {
-                module: p.module,
-                entry: p.entry,
-                text,
-                steps: None,
-            };
-            if let Err(e) = start_execution(st, ctx, program) {
-                error!("{e}");
-            }
-        }
-        Err(e) => error!("pending program {}: {e}", p.path),
-    }
-}
-
-fn executed(st: &mut Station, ctx: &mut Ctx, done: Executed, retry: &RetryPolicy) {
-    *ctx.sending = false;
-    if done.demo != st.demo {
-        // The operator moved on; the journal of that demonstration is archived already.
-        info!(demo = %done.demo, "execution of an earlier demonstration ended: {:?}", done.result);
-        return;
-    }
-    let (ok, detail, nothing_ran) = match done.result {
-        Ok(d) => (true, d, false),
-        Err(e) => (false, e.detail, e.nothing_ran),
-    };
-    if ok {
-        info!(demo = %st.demo, "executed: {detail}");
-        *ctx.backoff = retry.initial;
-    } else if nothing_ran {
-        warn!(demo = %st.demo, "not delivered, retrying in {:?}: {detail}", *ctx.backoff);
-        *ctx.retry_at = Some(Instant::now() + *ctx.backoff);
-        *ctx.backoff = (*ctx.backoff * 2).min(retry.max);
-    } else {
-        error!(demo = %st.demo, "execution failed: {detail}");
-    }
-    if let Err(e) = st.record(Entry::Executed {
-        ok,
-        detail,
-        nothing_ran,
-    }) {
-        error!("{e}");
-    }
-}
-
-struct RetryPolicy {
-    initial: Duration,
-    max: Duration,
 }

@@ -1,0 +1,219 @@
+//! The program's path, from the operator's finish to the controller's verdict: refine and
+//! write the result, plan and emit the module (written atomically, journalled), send it on
+//! a task of its own, and on its report journal the outcome — retrying with backoff a
+//! module that provably never ran, never one that may have.
+
+use std::sync::Arc;
+use std::time::Duration;
+
+use tokio::sync::mpsc;
+use tokio::time::Instant;
+use tracing::{error, info, info_span, warn};
+
+use super::control::Response;
+use super::journal::{write_atomically, Entry};
+use super::run::{ExecError, ExecEvents, Program, Programmer};
+use super::station::{Phase, SendState, Station};
+use crate::scene::write_result;
+
+/// What finished sending a program reports back to the loop.
+pub(super) struct Executed {
+    pub(super) demo: String,
+    pub(super) result: Result<String, ExecError>,
+}
+
+/// What the program's path needs of the main loop: how to program, where the sender
+/// reports, and the loop's state of the send in progress.
+pub(super) struct Ctx<'a> {
+    pub(super) programmer: Option<Arc<dyn Programmer>>,
+    pub(super) exec_tx: mpsc::Sender<Executed>,
+    pub(super) sending: &'a mut bool,
+    /// When to try a module again that did not reach the controller.
+    pub(super) retry_at: &'a mut Option<Instant>,
+    pub(super) backoff: &'a mut Duration,
+    pub(super) live: Option<super::live::LiveHandle>,
+}
+
+pub(super) fn finish(st: &mut Station, ctx: &mut Ctx) -> Response {
+    let _span = info_span!("finish", demo = %st.demo).entered();
+    if st.parts().is_empty() {
+        return Response::err("nothing to finish: the demonstration has no part");
+    }
+    if *ctx.sending {
+        return Response::err("already finished; the program is being sent");
+    }
+    // A finished demonstration whose module did not run through: the operator's finish
+    // sends the same module again (it is never re-planned behind their back).
+    if let Some(p) = st.pending_program.clone() {
+        if st.phase == Phase::Finished {
+            return match std::fs::read_to_string(&p.path) {
+                Ok(text) => {
+                    let program = Program {
+                        module: p.module.clone(),
+                        entry: p.entry.clone(),
+                        text,
+                        steps: None,
+                    };
+                    match start_execution(st, ctx, program) {
+                        Ok(()) => Response::ok(format!("{} sent again", p.module)),
+                        Err(e) => Response::err(e),
+                    }
+                }
+                Err(e) => Response::err(format!("{}: {e}", p.path)),
+            };
+        }
+    }
+    let result = match st.finish() {
+        Ok(r) => r,
+        Err(e) => return Response::err(e.to_string()),
+    };
+    let dir = st.state_dir().join("programs");
+    let result_path = dir.join(format!("{}.result.json", st.demo));
+    if let Err(e) = write_atomically(&result_path, write_result(&result).as_bytes()) {
+        return Response::err(format!("{}: {e}", result_path.display()));
+    }
+    info!(
+        relations = result.relations.len(),
+        converged = result.converged,
+        path = %result_path.display(),
+        "refined"
+    );
+    let Some(programmer) = ctx.programmer.clone() else {
+        return Response::ok(format!("refined: {}", result_path.display()));
+    };
+    let demo = st.demo.clone();
+    let planned = programmer.program(&result, st.catalog(), &demo);
+    if let Some(l) = &ctx.live {
+        l.planned(planned.as_ref().map_err(String::as_str));
+    }
+    let program = match planned {
+        Ok(m) => m,
+        Err(detail) => {
+            let _ = st.record(Entry::Failed {
+                stage: "plan".into(),
+                detail: detail.clone(),
+            });
+            return Response::err(format!("no program: {detail}"));
+        }
+    };
+    let path = dir.join(format!("{}.mod", program.module));
+    if let Err(e) = write_atomically(&path, program.text.as_bytes()) {
+        return Response::err(format!("{}: {e}", path.display()));
+    }
+    if let Err(e) = st.record(Entry::Program {
+        module: program.module.clone(),
+        entry: program.entry.clone(),
+        path: path.display().to_string(),
+        bytes: program.text.len(),
+    }) {
+        return Response::err(e.to_string());
+    }
+    let module = program.module.clone();
+    match start_execution(st, ctx, program) {
+        Ok(()) => Response::ok(format!("{module} written to {} and sent", path.display())),
+        Err(e) => Response::err(e),
+    }
+}
+
+/// Journals that the module goes out (so a crash from here on is known to be uncertain),
+/// then sends it in the background.
+pub(super) fn start_execution(
+    st: &mut Station,
+    ctx: &mut Ctx,
+    program: Program,
+) -> Result<(), String> {
+    let Some(programmer) = ctx.programmer.clone() else {
+        return Err("no controller in this configuration".into());
+    };
+    st.record(Entry::Sending {
+        module: program.module.clone(),
+    })
+    .map_err(|e| e.to_string())?;
+    *ctx.sending = true;
+    *ctx.retry_at = None;
+    let tx = ctx.exec_tx.clone();
+    let demo = st.demo.clone();
+    let live = ctx.live.clone();
+    let (events, generation): (ExecEvents, u64) = match &live {
+        Some(l) => (l.sending(&program), l.generation()),
+        None => (Box::new(|_| {}), 0),
+    };
+    tokio::spawn(async move {
+        let result = programmer.execute(program, events).await;
+        if let Some(l) = &live {
+            l.executed(generation, &result);
+        }
+        let _ = tx.send(Executed { demo, result }).await;
+    });
+    Ok(())
+}
+
+/// Sends the pending module when that is known to be safe: not sent yet, or every earlier
+/// attempt failed before the controller took it.
+pub(super) fn send_pending_if_safe(st: &mut Station, ctx: &mut Ctx) {
+    let Some(p) = st.pending_program.clone() else {
+        return;
+    };
+    match p.state {
+        SendState::NotSent | SendState::Retry => {}
+        SendState::Uncertain => {
+            warn!(
+                module = %p.module,
+                "the daemon stopped while this module was being sent: it may have run. \
+                 Check the controller, then `teachcell ctl finish` sends it again, or `ctl reset`"
+            );
+            return;
+        }
+        SendState::Failed => return,
+    }
+    match std::fs::read_to_string(&p.path) {
+        Ok(text) => {
+            info!(module = %p.module, "sending the pending module");
+            let program = Program {
+                module: p.module,
+                entry: p.entry,
+                text,
+                steps: None,
+            };
+            if let Err(e) = start_execution(st, ctx, program) {
+                error!("{e}");
+            }
+        }
+        Err(e) => error!("pending program {}: {e}", p.path),
+    }
+}
+
+pub(super) fn executed(st: &mut Station, ctx: &mut Ctx, done: Executed, retry: &RetryPolicy) {
+    *ctx.sending = false;
+    if done.demo != st.demo {
+        // The operator moved on; the journal of that demonstration is archived already.
+        info!(demo = %done.demo, "execution of an earlier demonstration ended: {:?}", done.result);
+        return;
+    }
+    let (ok, detail, nothing_ran) = match done.result {
+        Ok(d) => (true, d, false),
+        Err(e) => (false, e.detail, e.nothing_ran),
+    };
+    if ok {
+        info!(demo = %st.demo, "executed: {detail}");
+        *ctx.backoff = retry.initial;
+    } else if nothing_ran {
+        warn!(demo = %st.demo, "not delivered, retrying in {:?}: {detail}", *ctx.backoff);
+        *ctx.retry_at = Some(Instant::now() + *ctx.backoff);
+        *ctx.backoff = (*ctx.backoff * 2).min(retry.max);
+    } else {
+        error!(demo = %st.demo, "execution failed: {detail}");
+    }
+    if let Err(e) = st.record(Entry::Executed {
+        ok,
+        detail,
+        nothing_ran,
+    }) {
+        error!("{e}");
+    }
+}
+
+pub(super) struct RetryPolicy {
+    pub(super) initial: Duration,
+    pub(super) max: Duration,
+}
