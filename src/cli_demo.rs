@@ -114,18 +114,10 @@ impl Station {
         let q = PoseRecord::from_pose(&cam.world_from_camera);
 
         // The repository's cell with the daemon's sections for this run.
-        let cell = std::fs::read_to_string(root.join("config/cell.toml"))?;
-        let cell = cell
-            .split("# ---- The daemon")
-            .next()
-            .unwrap_or_default()
-            .replace(
-                "urdf = \"../robots/irb120_3_58.urdf\"",
-                &format!(
-                    "urdf = {:?}",
-                    root.join("robots/irb120_3_58.urdf").display().to_string()
-                ),
-            );
+        let cell = teachcell::cell::cell_without_daemon(
+            &std::fs::read_to_string(root.join("config/cell.toml"))?,
+            &root,
+        );
         let config = format!(
             "{cell}\n[daemon]\ncatalog = {:?}\nclassifier = {:?}\nstate_dir = {:?}\ncamera = {camera:?}\ndemo_name = {tag:?}\n\
              [[daemon.fixed]]\nid = \"plate\"\ntype = \"baseplate\"\npose = {{ t = [0, 0, 0], q = [1, 0, 0, 0] }}\n\

@@ -508,13 +508,9 @@ fn daemon_config(
     live_port: u16,
 ) -> String {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let cell = std::fs::read_to_string(root.join("config/cell.toml")).unwrap();
-    let cell = cell.split("# ---- The daemon").next().unwrap().replace(
-        "urdf = \"../robots/irb120_3_58.urdf\"",
-        &format!(
-            "urdf = {:?}",
-            root.join("robots/irb120_3_58.urdf").display().to_string()
-        ),
+    let cell = teachcell::cell::cell_without_daemon(
+        &std::fs::read_to_string(root.join("config/cell.toml")).unwrap(),
+        root,
     );
     let c = &scenario.camera;
     let q = teachcell::plan::PoseRecord::from_pose(&c.world_from_camera);

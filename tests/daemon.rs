@@ -28,13 +28,9 @@ fn tmp(name: &str) -> PathBuf {
 /// absolute, `extra` added to `[daemon]`, the controller at `port`.
 fn config_text_port(extra: &str, port: u16) -> String {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let cell = std::fs::read_to_string(root.join("config/cell.toml")).unwrap();
-    let cell = cell.split("# ---- The daemon").next().unwrap().replace(
-        "urdf = \"../robots/irb120_3_58.urdf\"",
-        &format!(
-            "urdf = {:?}",
-            root.join("robots/irb120_3_58.urdf").display().to_string()
-        ),
+    let cell = teachcell::cell::cell_without_daemon(
+        &std::fs::read_to_string(root.join("config/cell.toml")).unwrap(),
+        root,
     );
     format!(
         "{cell}\n[daemon]\ncatalog = {:?}\ndemo_name = \"t\"\n{extra}\n[[daemon.fixed]]\nid = \"plate\"\ntype = \"baseplate\"\npose = {{ t = [0, 0, 0], q = [1, 0, 0, 0] }}\n\n[controller]\naddress = \"127.0.0.1:{port}\"\nconnect_timeout_s = 1\nretry_initial_s = 0.2\nretry_max_s = 0.4\n",

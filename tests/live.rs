@@ -499,13 +499,9 @@ async fn the_renderer_renders_the_newest_state_and_never_an_older_one_after_it()
 /// The daemon with its live view on, no camera, its controller at `controller_port`.
 fn daemon_config(dir: &Path, live_port: u16, controller_port: u16) -> String {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let cell = std::fs::read_to_string(root.join("config/cell.toml")).unwrap();
-    let cell = cell.split("# ---- The daemon").next().unwrap().replace(
-        "urdf = \"../robots/irb120_3_58.urdf\"",
-        &format!(
-            "urdf = {:?}",
-            root.join("robots/irb120_3_58.urdf").display().to_string()
-        ),
+    let cell = teachcell::cell::cell_without_daemon(
+        &std::fs::read_to_string(root.join("config/cell.toml")).unwrap(),
+        root,
     );
     format!(
         "{cell}\n[daemon]\ncatalog = {:?}\nstate_dir = {:?}\ndemo_name = \"v\"\nlive_port = {live_port}\n\

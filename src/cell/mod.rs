@@ -179,3 +179,19 @@ pub struct Feeder {
     /// Where a fresh part of the type waits.
     pub world_from_part: Pose,
 }
+
+/// The repository's cell file (`text`, read from `root/config/cell.toml`) without its
+/// daemon and controller sections, its URDF path made absolute under `root`: the base of
+/// the daemon configurations that the demo, the soak and the tests write for themselves.
+pub fn cell_without_daemon(text: &str, root: &std::path::Path) -> String {
+    text.split("# ---- The daemon")
+        .next()
+        .unwrap_or_default()
+        .replace(
+            "urdf = \"../robots/irb120_3_58.urdf\"",
+            &format!(
+                "urdf = {:?}",
+                root.join("robots/irb120_3_58.urdf").display().to_string()
+            ),
+        )
+}
