@@ -250,16 +250,7 @@ impl Station {
         let relations = result
             .relations
             .iter()
-            .map(|r| {
-                format!(
-                    "{} {}.{} ~ {}.{}",
-                    r.kind.as_str(),
-                    r.a.part,
-                    r.a.feature,
-                    r.b.part,
-                    r.b.feature
-                )
-            })
+            .map(teachcell::daemon::station::describe)
             .collect();
         // The newest module is this demonstration's (each has its own name).
         let module = std::fs::read_dir(&programs)?

@@ -567,6 +567,21 @@ fn finish_plans_emits_and_runs_the_module_and_an_unreachable_controller_is_retri
 
 /// The daemon's camera section: the model of scenario `t3`'s camera, on a camera name of
 /// this test's own (iceoryx2 services are machine-wide; tests run in parallel).
+/// camsim on its stepped clock replaying `tests/data/scenarios/<scenario>.toml` on `camera`.
+fn camsim(dir: &Path, camera: &str, scenario: &str, extra: &[&str]) -> Child {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    Command::new(BIN)
+        .args(["camsim", "--stepped", "--camera", camera])
+        .args(extra)
+        .arg("--scenario")
+        .arg(root.join(format!("tests/data/scenarios/{scenario}.toml")))
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(std::fs::File::create(dir.join("camsim.log")).unwrap())
+        .spawn()
+        .unwrap()
+}
+
 fn camera_config(camera: &str) -> String {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     format!(
@@ -582,15 +597,7 @@ fn camera_frames_become_parts_and_every_signal_arrives_while_iceoryx2_ports_are_
     let cfg = config_text(&camera_config(&camera));
     std::fs::write(dir.join("cell.toml"), &cfg).unwrap();
     let mut d = Daemon::start(&dir, &[]);
-    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let mut cam = Command::new(BIN)
-        .args(["camsim", "--stepped", "--camera", &camera, "--scenario"])
-        .arg(root.join("tests/data/scenarios/t3_bolted_stick.toml"))
-        .stdin(Stdio::null())
-        .stdout(Stdio::null())
-        .stderr(std::fs::File::create(dir.join("camsim.log")).unwrap())
-        .spawn()
-        .unwrap();
+    let mut cam = camsim(&dir, &camera, "t3_bolted_stick", &[]);
     d.wait_for(|| ids(&d.status()).len() == 3, "the camera's three parts");
     let st = d.status();
     let types: Vec<&str> = st["parts"]
@@ -704,22 +711,7 @@ fn a_crash_between_seeing_a_part_and_journalling_it_loses_nothing() {
     let camera = format!("c{}", std::process::id());
     std::fs::write(dir.join("cell.toml"), config_text(&camera_config(&camera))).unwrap();
     let mut d = Daemon::start(&dir, &[]);
-    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let mut cam = Command::new(BIN)
-        .args([
-            "camsim",
-            "--stepped",
-            "--hold",
-            "--camera",
-            &camera,
-            "--scenario",
-        ])
-        .arg(root.join("tests/data/scenarios/t2_cube_tower.toml"))
-        .stdin(Stdio::null())
-        .stdout(Stdio::null())
-        .stderr(std::fs::File::create(dir.join("camsim.log")).unwrap())
-        .spawn()
-        .unwrap();
+    let mut cam = camsim(&dir, &camera, "t2_cube_tower", &["--hold"]);
     d.wait_for(|| ids(&d.status()).len() == 1, "the first cube");
     assert_eq!(d.ctl(json!({"cmd": "crash_on_part"}))["ok"], true);
     let died = d.wait_exit();
