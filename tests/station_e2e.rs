@@ -44,7 +44,6 @@ fn t5_washer_trap() {
     run("t5_washer_trap");
 }
 #[test]
-
 fn t6_side_bolt() {
     run("t6_side_bolt");
 }
