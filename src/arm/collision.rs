@@ -30,7 +30,8 @@ pub struct Solid {
 }
 
 impl Solid {
-    fn bounding_radius(&self) -> f64 {
+    /// Radius of a sphere about the solid's origin that holds it.
+    pub fn bounding_radius(&self) -> f64 {
         match self.kind {
             SolidKind::Box { half } => half.norm(),
             SolidKind::Cylinder {

@@ -96,6 +96,7 @@ pub fn evaluate(
         Column::AgPaper => {
             let paper = Options {
                 contact_prior: false,
+                solids: false,
                 ..opts.clone()
             };
             let o = run(&p, Method::Ag(Prior::Cliques), &paper, cache);

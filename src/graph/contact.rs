@@ -3,9 +3,12 @@
 //! part the least that lines its feature up with the other's — would push the two parts'
 //! solids more than `MAX_PENETRATION_MM` into each other. A stick lying on two cubes cannot
 //! have its top face flush with theirs; a screw's head cannot sit 6 mm inside the stick it
-//! holds. Holes are not modelled in the solids, so a cylinder coaxial with an axis of its
-//! part (a shaft) is not checked against the other part when the pair has a colinear
-//! candidate on that axis: the shaft may be in the other part's hole.
+//! holds. Holes are not modelled in the solids, so a shaft is not checked against the other
+//! part when the pair has a colinear candidate on its axis: it may be in the other part's
+//! hole. A shaft is the narrowest cylinder of its part about that axis, and only if the
+//! other part has material around a hole of its width (`shafts`): a washer is a cylinder
+//! about its bore too, but it cannot go into a slat's hole, so it must not sink into the
+//! slat any more than a cube may.
 
 use super::errors::WorldFeatures;
 use crate::catalog::{PartType, ShapeKind};
@@ -38,6 +41,68 @@ pub fn coaxial_shapes(t: &PartType) -> Vec<Vec<usize>> {
                 .collect()
         })
         .collect()
+}
+
+fn cylinder_radius(t: &PartType, shape: usize) -> f64 {
+    match t.shapes[shape].kind {
+        ShapeKind::Cylinder { radius, .. } => radius,
+        ShapeKind::Box { .. } => f64::INFINITY,
+    }
+}
+
+/// How wide a hole along axis `f` of type `t` can be with material still around it: the
+/// narrowest of the part's cylinders about the axis (a bore inside a washer is narrower
+/// than the washer), else the most room any box that the axis passes through leaves
+/// around it, measured across the axis.
+fn room_around(t: &PartType, coax: &[usize], f: usize) -> f64 {
+    if !coax.is_empty() {
+        return coax
+            .iter()
+            .map(|&s| cylinder_radius(t, s))
+            .fold(f64::INFINITY, f64::min);
+    }
+    let ax = &t.axes[f];
+    let d = ax.direction.into_inner();
+    let mut best: f64 = 0.0;
+    for s in &t.shapes {
+        let ShapeKind::Box { size } = &s.kind else {
+            continue;
+        };
+        let c = s.part_from_shape.translation.vector;
+        let w = c - ax.point.coords;
+        let nearest = ax.point.coords + d * d.dot(&w);
+        let mut room = f64::INFINITY;
+        for i in 0..3 {
+            let e = s.part_from_shape.rotation * Vector3::ith(i, 1.0);
+            if e.dot(&d).abs() < 1e-6 {
+                room = room.min(size[i] / 2.0 - e.dot(&(nearest - c)).abs());
+            }
+        }
+        if room.is_finite() {
+            best = best.max(room);
+        }
+    }
+    best
+}
+
+/// For a colinear pair (axis `fa` of type a, axis `fb` of type b), the shapes of each side
+/// that may be a shaft in the other's hole, so not checked against it: the side's
+/// narrowest cylinder about its axis, when it is narrower than the room the other side
+/// has about its axis (`room_around`). At most one shape per side.
+pub fn shafts(ta: &PartType, fa: usize, tb: &PartType, fb: usize) -> (Vec<usize>, Vec<usize>) {
+    let (ca, cb) = (&coaxial_shapes(ta)[fa], &coaxial_shapes(tb)[fb]);
+    let side = |t: &PartType, coax: &[usize], room: f64| -> Vec<usize> {
+        coax.iter()
+            .copied()
+            .min_by(|&x, &y| cylinder_radius(t, x).total_cmp(&cylinder_radius(t, y)))
+            .filter(|&s| cylinder_radius(t, s) < room)
+            .into_iter()
+            .collect()
+    };
+    (
+        side(ta, ca, room_around(tb, cb, fb)),
+        side(tb, cb, room_around(ta, ca, fa)),
+    )
 }
 
 /// `world_from_b` moved the least that makes feature `pair.fb` of b line up with `pair.fa`

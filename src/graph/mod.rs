@@ -172,16 +172,13 @@ impl Graph {
         }
         let cliques = clique_partition(members.len(), &edges);
         let (type_a, type_b) = (&catalog.types[ta], &catalog.types[tb]);
-        let (coax_a, coax_b) = (
-            contact::coaxial_shapes(type_a),
-            contact::coaxial_shapes(type_b),
-        );
         let (mut exempt_a, mut exempt_b) = (Vec::new(), Vec::new());
         for &m in &members {
             let c = &self.candidates[m];
             if c.pair.kind == RelationKind::Colinear {
-                exempt_a.extend(coax_a[c.pair.fa].iter().copied());
-                exempt_b.extend(coax_b[c.pair.fb].iter().copied());
+                let (sa, sb) = contact::shafts(type_a, c.pair.fa, type_b, c.pair.fb);
+                exempt_a.extend(sa);
+                exempt_b.extend(sb);
             }
         }
         // Observation noise left in the plane: two and a half deviations of the relative

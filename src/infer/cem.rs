@@ -19,13 +19,17 @@ use crate::graph::{Candidate, CompatCache, Graph};
 use nalgebra::Matrix6;
 use std::collections::HashMap;
 
-/// The state of CEM: candidates, current poses and classification, and the relations
-/// the repair has banned.
+/// The state of CEM: candidates, current poses and classification, the relations the
+/// repair has banned, and those a hypothesis holds on (`solids`).
+#[derive(Clone)]
 pub struct CemOutcome {
     pub poses: Vec<Pose>,
     pub graph: Graph,
     pub on: Vec<bool>,
     pub banned: Vec<bool>,
+    /// Held on whatever the classification says, and never dropped by the repair: the
+    /// relation a hypothesis of `solids::separate` is about.
+    pub pinned: Vec<bool>,
     pub iterations: usize,
     pub settled: bool,
     /// Each part's pose covariance given the chosen relations (`posterior_of`), kept
@@ -189,6 +193,7 @@ pub fn run(p: &Problem, opts: &Options, prior: Prior, cache: &mut CompatCache) -
         poses: p.obs.clone(),
         on: vec![false; graph.candidates.len()],
         banned: vec![false; graph.candidates.len()],
+        pinned: vec![false; graph.candidates.len()],
         graph,
         iterations: 0,
         settled: false,
@@ -296,7 +301,15 @@ pub(super) fn relieve(p: &Problem, s: &mut CemOutcome, active: &[bool], k: usize
             opts.sigma_rel,
             30,
         );
-        repair(&sub, &s.graph, &mut s.poses, &mut s.on, &mut s.banned, opts);
+        repair(
+            &sub,
+            &s.graph,
+            &mut s.poses,
+            &mut s.on,
+            &mut s.banned,
+            &s.pinned,
+            opts,
+        );
         s.noise.fill(None);
     }
 }
@@ -313,6 +326,7 @@ pub fn settle(p: &Problem, s: &mut CemOutcome, prior: Prior, opts: &Options) {
             &mut s.poses,
             &mut s.on,
             &mut s.banned,
+            &s.pinned,
             None,
             prior,
             opts,
@@ -559,6 +573,7 @@ fn round(
     x: &mut Vec<Pose>,
     on: &mut Vec<bool>,
     banned: &mut [bool],
+    pinned: &[bool],
     active: Option<&[bool]>,
     prior: Prior,
     opts: &Options,
@@ -566,7 +581,11 @@ fn round(
     let mut g = gains(p, graph, x, on, opts);
     for (k, gk) in g.iter_mut().enumerate() {
         let c = &graph.candidates[k];
-        if banned[k]
+        if pinned[k] {
+            // Above any sum of real gains, so the classification keeps it and drops what
+            // contradicts it.
+            *gk = PINNED_GAIN;
+        } else if banned[k]
             || (opts.contact_prior && !graph.plausible[k])
             || active.is_some_and(|a| !a[c.a] || !a[c.b])
         {
@@ -579,9 +598,11 @@ fn round(
     }
     *on = next;
     m_step(p, x, &chosen(graph, on), opts.sigma_rel, 30);
-    repair(p, graph, x, on, banned, opts);
+    repair(p, graph, x, on, banned, pinned, opts);
     true
 }
+
+const PINNED_GAIN: f64 = 1e9;
 
 pub(super) fn chosen(graph: &Graph, on: &[bool]) -> Vec<Candidate> {
     graph
@@ -609,6 +630,7 @@ fn repair(
     x: &mut Vec<Pose>,
     on: &mut [bool],
     banned: &mut [bool],
+    pinned: &[bool],
     opts: &Options,
 ) {
     const MAX_UNITS: usize = 48;
@@ -655,6 +677,7 @@ fn repair(
                 .enumerate()
                 .filter(|(k, c)| {
                     on[*k]
+                        && !pinned[*k]
                         && c.kind() == u.1
                         && ((c.a == u.0 && c.pair.fa == u.2) || (c.b == u.0 && c.pair.fb == u.2))
                 })

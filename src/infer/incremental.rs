@@ -4,7 +4,7 @@
 //! so the current relations are known after every part. The refinement runs on demand.
 
 use super::cem::{admit, observation_noise, settle, CemOutcome};
-use super::{finish_ag, Options, Outcome, Prior, Problem};
+use super::{Options, Outcome, Prior, Problem};
 use crate::catalog::Catalog;
 use crate::graph::{BuildContext, Candidate, CompatCache};
 use crate::scene::{Scene, ScenePart};
@@ -57,6 +57,7 @@ impl<C: Deref<Target = Catalog>> Incremental<C> {
         let n = self.state.graph.candidates.len();
         self.state.on.resize(n, false);
         self.state.banned.resize(n, false);
+        self.state.pinned.resize(n, false);
         let active = vec![true; p.n()];
         admit(&p, &mut self.state, &active, k, self.prior, &self.opts);
         settle(&p, &mut self.state, self.prior, &self.opts);
@@ -90,14 +91,14 @@ impl<C: Deref<Target = Catalog>> Incremental<C> {
     /// Refine the current state into a result (eq. 10 and the exact relations).
     pub fn outcome(&self) -> Outcome {
         let p = Problem::new(&self.catalog, &self.scene);
-        finish_ag(&p, &self.state, &self.opts)
+        super::solids::finish_separated(&p, &self.state, self.prior, &self.opts)
     }
 
     /// The refined state as a result file's content (formats.md §3), method `ag`.
     pub fn result(&self) -> crate::scene::InferenceResult {
         let start = std::time::Instant::now();
         let p = Problem::new(&self.catalog, &self.scene);
-        let out = finish_ag(&p, &self.state, &self.opts);
+        let out = super::solids::finish_separated(&p, &self.state, self.prior, &self.opts);
         let time_ms = start.elapsed().as_secs_f64() * 1e3;
         super::to_result(&p, super::Method::Ag(self.prior), &out, time_ms)
     }

@@ -14,6 +14,7 @@ mod problem;
 mod rdv;
 mod refine;
 mod revise;
+mod solids;
 mod sparse;
 
 pub use incremental::Incremental;
@@ -22,6 +23,7 @@ pub use classes::{exact_relations, spanning};
 pub use classify::Prior;
 pub use problem::Problem;
 pub use refine::{refine, Refined, EXACT_MM};
+pub use solids::{sinking, Sink};
 
 use crate::catalog::Catalog;
 use crate::graph::{Candidate, CompatCache};
@@ -70,6 +72,9 @@ pub struct Options {
     /// Let a new part's relation that its partner's relations rule out reopen the
     /// partner's relations (`revise`). Off: measured and left out (docs/results.md).
     pub revise: bool,
+    /// Check AG's refined answer for solids sinking into each other and search for one
+    /// where they do not (`solids`); not in the paper.
+    pub solids: bool,
 }
 
 impl Default for Options {
@@ -86,6 +91,7 @@ impl Default for Options {
             inconsistent_mm: 0.02,
             contact_prior: true,
             revise: false,
+            solids: true,
         }
     }
 }
@@ -120,7 +126,7 @@ pub fn run(p: &Problem, method: Method, opts: &Options, cache: &mut CompatCache)
 
 fn run_ag(p: &Problem, prior: Prior, opts: &Options, cache: &mut CompatCache) -> Outcome {
     let cem = cem::run(p, opts, prior, cache);
-    finish_ag(p, &cem, opts)
+    solids::finish_separated(p, &cem, prior, opts)
 }
 
 /// AG's refinement of a CEM state: eq. 10 with the chosen relations, dropping the one left

@@ -1,0 +1,81 @@
+//! Development aid: do AG's wrong answers show as solids sinking into each other at its
+//! final poses? For every trial of `eval paper`, F and the pairs of parts (not joined by a
+//! reported colinear relation) whose catalogue solids overlap by more than 0.5 mm.
+//! Usage: collide_check [LEVEL] (0..3; all when omitted).
+use teachcell::catalog::parse_catalog;
+use teachcell::eval::metrics::score;
+use teachcell::eval::{noise::observe, noise::LEVELS, paper::truth_relations, tasks::paper_tasks};
+use teachcell::geometry::Pose;
+use teachcell::graph::{Candidate, CompatCache};
+use teachcell::infer::{run, Method, Options, Prior, Problem};
+
+fn sinking(p: &Problem, x: &[Pose], rels: &[Candidate]) -> Vec<(usize, usize, f64)> {
+    teachcell::infer::sinking(p, x, rels)
+        .into_iter()
+        .map(|s| (s.a, s.b, s.depth))
+        .collect()
+}
+
+fn main() {
+    let lv: Option<usize> = std::env::args().nth(1).map(|s| s.parse().unwrap());
+    let cat = parse_catalog(
+        &std::fs::read_to_string("config/parts.toml").unwrap(),
+        "parts",
+    )
+    .unwrap();
+    let tasks = paper_tasks(&cat).unwrap();
+    let mut cache = CompatCache::new();
+    let (mut bad_hit, mut bad, mut good_hit, mut good) = (0, 0, 0, 0);
+    let mut fsum = [0.0f64; 4];
+    let mut etsum = [0.0f64; 4];
+    for (ti, task) in tasks.iter().enumerate() {
+        for (li, &(st, sr)) in LEVELS.iter().enumerate() {
+            if lv.is_some_and(|l| l != li) {
+                continue;
+            }
+            for k in 0..5u64 {
+                let seed = 1000 * ti as u64 + 100 * li as u64 + k;
+                let s = observe(&task.scene, st, sr, seed);
+                let p = Problem::new(&cat, &s);
+                let truth = truth_relations(&p, &s);
+                let tx: Vec<Pose> = s
+                    .parts
+                    .iter()
+                    .map(|q| q.truth.unwrap_or(q.world_from_part))
+                    .collect();
+                let t_sink = sinking(&p, &tx, &truth);
+                let opts = Options {
+                    solids: std::env::var("NOSOLIDS").is_err(),
+                    ..Options::default()
+                };
+                let o = run(&p, Method::Ag(Prior::ExactPair), &opts, &mut cache);
+                let sc = score(&s, &o.poses, &o.relations, &truth);
+                let sink = sinking(&p, &o.poses, &o.relations);
+                let names: Vec<String> = sink
+                    .iter()
+                    .map(|(a, b, d)| format!("{}-{} {:.1}", s.parts[*a].id, s.parts[*b].id, d))
+                    .collect();
+                fsum[li] += sc.f / 40.0;
+                etsum[li] += sc.err_trans / 40.0;
+                if sc.f < 0.999 {
+                    bad += 1;
+                    bad_hit += usize::from(!sink.is_empty());
+                } else {
+                    good += 1;
+                    good_hit += usize::from(!sink.is_empty());
+                }
+                println!(
+                    "{} N{} seed {seed}: F {:.3} et {:.2} truth-sinks {} sinks [{}]",
+                    task.name,
+                    li + 1,
+                    sc.f,
+                    sc.err_trans,
+                    t_sink.len(),
+                    names.join(", ")
+                );
+            }
+        }
+    }
+    println!("mean F {:.4?} mean err_trans {:.3?}", fsum, etsum);
+    println!("wrong trials with a sink: {bad_hit} of {bad}; right trials with a sink: {good_hit} of {good}");
+}
