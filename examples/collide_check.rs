@@ -43,14 +43,20 @@ fn main() {
                     .iter()
                     .map(|q| q.truth.unwrap_or(q.world_from_part))
                     .collect();
-                let t_sink = sinking(&p, &tx, &truth);
+                let mut t_sink = sinking(&p, &tx, &truth);
+                for i in teachcell::infer::unsupported(&p, &tx, &truth) {
+                    t_sink.push((i, i, 0.0));
+                }
                 let opts = Options {
                     solids: std::env::var("NOSOLIDS").is_err(),
                     ..Options::default()
                 };
                 let o = run(&p, Method::Ag(Prior::ExactPair), &opts, &mut cache);
                 let sc = score(&s, &o.poses, &o.relations, &truth);
-                let sink = sinking(&p, &o.poses, &o.relations);
+                let mut sink = sinking(&p, &o.poses, &o.relations);
+                for i in teachcell::infer::unsupported(&p, &o.poses, &o.relations) {
+                    sink.push((i, i, 0.0));
+                }
                 let names: Vec<String> = sink
                     .iter()
                     .map(|(a, b, d)| format!("{}-{} {:.1}", s.parts[*a].id, s.parts[*b].id, d))

@@ -50,5 +50,14 @@ fn main() {
                 println!("  FALSE  {}", name(c));
             }
         }
+        for (i, sp) in s.parts.iter().enumerate() {
+            let t = sp.truth.unwrap_or(sp.world_from_part).translation.vector;
+            let d = o.poses[i].translation.vector - t;
+            let z = p.obs[i].translation.vector - t;
+            println!(
+                "  {:10} error [{:6.2} {:6.2} {:6.2}]  observed [{:6.2} {:6.2} {:6.2}]",
+                sp.id, d.x, d.y, d.z, z.x, z.y, z.z
+            );
+        }
     }
 }

@@ -10,7 +10,9 @@ use teachcell::eval::noise::observe;
 use teachcell::eval::paper::truth_relations;
 use teachcell::eval::tasks::{kit2_tasks, paper_tasks};
 use teachcell::graph::CompatCache;
-use teachcell::infer::{refine, run, spanning, Method, Options, Prior, Problem, EXACT_MM};
+use teachcell::infer::{
+    refine, run, sinking, spanning, unsupported, Method, Options, Prior, Problem, EXACT_MM,
+};
 use teachcell::scene::{parse_result, write_scene, Scene, ScenePart};
 
 fn kit() -> Catalog {
@@ -184,6 +186,71 @@ fn results_of_ag_hold_exactly_on_the_second_kit() {
         let f = mean_f(&cat, &t.scene, Method::Ag(Prior::ExactPair), 1.0, 0..3);
         eprintln!("{}: F = {f:.3}", t.name);
         assert!(f >= 0.9, "{}: F = {f}", t.name);
+    }
+}
+
+/// No true assembly of either kit has solids sinking into each other or a part left
+/// floating: the check `infer::solids` makes of AG's answers never condemns a right one.
+#[test]
+fn true_assemblies_neither_sink_nor_float() {
+    for (cat, tasks) in [
+        (kit(), paper_tasks(&kit()).unwrap()),
+        (kit2(), kit2_tasks(&kit2()).unwrap()),
+    ] {
+        for t in &tasks {
+            let s = observe(&t.scene, 2.0, 2.0, 1);
+            let p = Problem::new(&cat, &s);
+            let truth: Vec<_> = s.parts.iter().map(|q| q.truth.unwrap()).collect();
+            let rels = truth_relations(&p, &s);
+            assert_eq!(sinking(&p, &truth, &rels), vec![], "{}", t.name);
+            assert_eq!(
+                unsupported(&p, &truth, &rels),
+                Vec::<usize>::new(),
+                "{}",
+                t.name
+            );
+        }
+    }
+}
+
+/// Trials of `eval paper` at N2 (seeds as it draws them) where CEM settles on a wrong
+/// answer that every relation of holds: the bridge's slat flush with its cubes' sides, so
+/// the screw through it passes through its solid beside the hole; the washer stack with
+/// the screw head inside the upper washer and the lower one floating. The check sees each,
+/// and the search mends it: every true relation found, nothing sinks or floats.
+#[test]
+fn answers_with_solids_sinking_or_floating_are_mended() {
+    let cat = kit();
+    let tasks = paper_tasks(&cat).unwrap();
+    let mut cache = CompatCache::new();
+    for (name, seed) in [("t4_bridge", 2100), ("t5_washer_trap", 3104)] {
+        let task = tasks.iter().find(|t| t.name == name).unwrap();
+        let s = observe(&task.scene, 2.0, 2.0, seed);
+        let p = Problem::new(&cat, &s);
+        let truth = truth_relations(&p, &s);
+        let ag = Method::Ag(Prior::ExactPair);
+        let unchecked = Options {
+            solids: false,
+            ..Options::default()
+        };
+        let before = run(&p, ag, &unchecked, &mut cache);
+        assert!(
+            !sinking(&p, &before.poses, &before.relations).is_empty(),
+            "{name}: the unchecked answer was meant to sink"
+        );
+        assert!(f_measure(&before.relations, &truth).0 < 1.0);
+        let after = run(&p, ag, &Options::default(), &mut cache);
+        assert!(after.converged);
+        assert_eq!(
+            sinking(&p, &after.poses, &after.relations),
+            vec![],
+            "{name}"
+        );
+        assert_eq!(
+            unsupported(&p, &after.poses, &after.relations),
+            Vec::<usize>::new()
+        );
+        assert_eq!(f_measure(&after.relations, &truth).0, 1.0, "{name}");
     }
 }
 

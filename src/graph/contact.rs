@@ -184,3 +184,51 @@ pub fn plausible(
     }
     true
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::catalog::parse_catalog;
+
+    fn kit() -> crate::catalog::Catalog {
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/config/parts.toml");
+        parse_catalog(&std::fs::read_to_string(path).unwrap(), path).unwrap()
+    }
+
+    fn axis(t: &PartType, name: &str) -> usize {
+        t.axes.iter().position(|a| a.name == name).unwrap()
+    }
+
+    #[test]
+    fn a_shaft_fits_holes_and_a_washer_does_not() {
+        let cat = kit();
+        let ty = |n: &str| cat.types.iter().find(|t| t.name == n).unwrap();
+        let (screw, cube, stick, disk) = (ty("screw"), ty("cube"), ty("stick3"), ty("disk"));
+        let shaft = axis(screw, "shaft");
+        let shaft_shape = |t: &PartType| -> Vec<usize> {
+            t.shapes
+                .iter()
+                .enumerate()
+                .filter(
+                    |(_, s)| matches!(s.kind, ShapeKind::Cylinder { radius, .. } if radius == 4.0),
+                )
+                .map(|(i, _)| i)
+                .collect()
+        };
+        // The screw's shaft (not its head) goes into a cube's, a slat's and a washer's hole.
+        for (host, hole) in [(cube, "hole_z"), (stick, "hole_2"), (disk, "bore")] {
+            let (s, h) = shafts(screw, shaft, host, axis(host, hole));
+            assert_eq!(s, shaft_shape(screw), "{}", host.name);
+            assert!(h.is_empty(), "{}", host.name);
+        }
+        // A washer (radius 15) does not fit a 20 mm slat's hole, nor another washer's bore.
+        assert_eq!(
+            shafts(disk, axis(disk, "bore"), stick, axis(stick, "hole_2")),
+            (vec![], vec![])
+        );
+        assert_eq!(
+            shafts(disk, axis(disk, "bore"), disk, axis(disk, "bore")),
+            (vec![], vec![])
+        );
+    }
+}

@@ -23,7 +23,7 @@ pub use classes::{exact_relations, spanning};
 pub use classify::Prior;
 pub use problem::Problem;
 pub use refine::{refine, Refined, EXACT_MM};
-pub use solids::{sinking, Sink};
+pub use solids::{sinking, unsupported, Sink};
 
 use crate::catalog::Catalog;
 use crate::graph::{Candidate, CompatCache};

@@ -10,12 +10,24 @@
 //! it plainly. So the refined poses are checked with the catalogue's solids (exact
 //! cylinders and boxes, parry3d), a shaft in a hole it holds colinear exempt
 //! (`contact::shafts`), and where two parts sink into each other, each candidate between
-//! them that is not chosen is a hypothesis: CEM settles again with it held on (what
-//! contradicts it goes off and the rest is decided anew around it), and the refined
-//! answer with fewer sinking pairs replaces the old one — ties broken by the observations'
-//! likelihood. Answers without a sink are left exactly as they were.
+//! them that is not chosen, the nearest to holding first, is a hypothesis: one of the two
+//! parts enters again with it taken (`reenter`: its other relations dropped and decided
+//! anew around it, as when the part first came, the rest of the scene held), CEM settles,
+//! and the refined answer that sinks least replaces the old one — ties broken by the
+//! observations' likelihood. Either part may be the one that moved wrongly (the slat
+//! beside the screw, or the screw beside the slat's hole), so both are tried. A chain of
+//! two hypotheses is followed where one only moves the sink elsewhere. Answers without a
+//! sink are left exactly as they were.
+//!
+//! Gravity too (formats.md: world z is up against it): a part the demonstrator let go of
+//! rests on something. A washer whose top was taken flush with a neighbouring screw head,
+//! 2 mm above the slat it lies on, floats; so does anything held only by faces beside it.
+//! A part is supported when one of its faces points down against another part's face
+//! (a coplanar relation, normals opposed), or when it is held on a horizontal axis (a shaft
+//! across a hole). An unsupported part counts as `UNSUPPORTED_MM` of sinking, and its
+//! hypotheses are the candidates that would set a downward face of it on another part.
 
-use super::cem::{settle, CemOutcome};
+use super::cem::{enter_part, relieve, settle, CemOutcome};
 use super::{finish_ag, Options, Outcome, Prior, Problem};
 use crate::arm::collision::{part_solids, penetration, Solid};
 use crate::geometry::{Pose, RelationKind};
@@ -26,13 +38,22 @@ use crate::graph::Candidate;
 /// contact; the rest allows for relative poses not fixed by any relation).
 pub const SINK_MM: f64 = 1.0;
 
+/// What a part left floating counts for against sinking, mm.
+const UNSUPPORTED_MM: f64 = 4.0;
+/// A face points down when its normal is within 60° of straight down; an axis is
+/// horizontal within 45°.
+const DOWN_COS: f64 = 0.5;
+const HORIZONTAL_SIN: f64 = 0.7;
+
 /// Pins a chain of hypotheses may hold (a washer stack 4 mm low needs the screw on the
 /// top washer and then the bottom washer on the slat, one after the other).
 const MAX_PINS: usize = 2;
 /// Hypotheses weighed per sinking pair, the colinear ones first.
-const PER_PAIR: usize = 4;
+const PER_PAIR: usize = 2;
 /// Sinking pairs whose hypotheses are weighed, the deepest first.
 const PAIRS: usize = 3;
+/// Hypotheses weighed per answer at most.
+const MAX_TRIALS: usize = 16;
 /// Answers carried from one pin to the next.
 const BEAM: usize = 3;
 /// An answer must sink less than the one it replaces by this much in all, mm.
@@ -120,26 +141,45 @@ pub fn sinking(p: &Problem, x: &[Pose], rels: &[Candidate]) -> Vec<Sink> {
     out
 }
 
-/// One answer of the search: the CEM state it comes from, its refinement, its sinks.
+/// An answer: the CEM state it comes from, its refinement, and what is wrong with it
+/// physically.
 #[derive(Clone)]
-struct Answer {
-    state: CemOutcome,
-    out: Outcome,
-    sinks: Vec<Sink>,
-    depth: f64,
-    cost: f64,
+pub(super) struct Answer {
+    pub state: CemOutcome,
+    pub out: Outcome,
+    pub sinks: Vec<Sink>,
+    pub floating: Vec<usize>,
+    /// Sinking in all, mm, an unsupported part counted as `UNSUPPORTED_MM`.
+    pub depth: f64,
+    /// χ² of the observations at the refined poses.
+    pub cost: f64,
 }
 
 impl Answer {
-    fn new(p: &Problem, state: CemOutcome, out: Outcome) -> Answer {
-        let sinks = sinking(p, &out.poses, &out.relations);
+    /// Refines the state (`finish_ag`) and checks the result.
+    pub fn of(p: &Problem, state: CemOutcome, opts: &Options) -> Answer {
+        let out = finish_ag(p, &state, opts);
+        let (sinks, floating) = if opts.solids {
+            (
+                sinking(p, &out.poses, &out.relations),
+                unsupported(p, &out.poses, &out.relations),
+            )
+        } else {
+            (Vec::new(), Vec::new())
+        };
         Answer {
-            depth: sinks.iter().map(|s| s.depth).sum(),
+            depth: sinks.iter().map(|s| s.depth).sum::<f64>()
+                + UNSUPPORTED_MM * floating.len() as f64,
             cost: p.obs_cost(&out.poses),
             state,
             out,
             sinks,
+            floating,
         }
+    }
+
+    pub fn sound(&self) -> bool {
+        self.sinks.is_empty() && self.floating.is_empty()
     }
 
     /// Less sinking first, then closer to the observations.
@@ -149,57 +189,97 @@ impl Answer {
     }
 }
 
-/// AG's refinement of a CEM state, then the search for an answer whose solids do not sink
-/// into each other (module doc): a beam over chains of up to `MAX_PINS` hypotheses.
+/// Whether plane `fa` of part `a` points down onto plane `fb` of part `b` (normals opposed).
+fn rests_on(p: &Problem, x: &[Pose], a: usize, fa: usize, b: usize, fb: usize) -> bool {
+    let na = x[a].rotation * p.type_of(a).planes[fa].normal.into_inner();
+    let nb = x[b].rotation * p.type_of(b).planes[fb].normal.into_inner();
+    na.z < -DOWN_COS && na.dot(&nb) < -0.9
+}
+
+/// The non-fixed parts that nothing holds up at poses `x` with relations `rels` (module
+/// doc).
+pub fn unsupported(p: &Problem, x: &[Pose], rels: &[Candidate]) -> Vec<usize> {
+    let mut held = vec![false; p.n()];
+    for c in rels {
+        match c.kind() {
+            RelationKind::Coplanar => {
+                if rests_on(p, x, c.a, c.pair.fa, c.b, c.pair.fb) {
+                    held[c.a] = true;
+                }
+                if rests_on(p, x, c.b, c.pair.fb, c.a, c.pair.fa) {
+                    held[c.b] = true;
+                }
+            }
+            RelationKind::Colinear => {
+                let d = x[c.a].rotation * p.type_of(c.a).axes[c.pair.fa].direction.into_inner();
+                if d.z.abs() < HORIZONTAL_SIN {
+                    held[c.a] = true;
+                    held[c.b] = true;
+                }
+            }
+        }
+    }
+    (0..p.n())
+        .filter(|&i| p.var[i].is_some() && !held[i])
+        .collect()
+}
+
+/// AG's refinement of a CEM state, then `separate`.
 pub(super) fn finish_separated(
     p: &Problem,
     cem: &CemOutcome,
     prior: Prior,
     opts: &Options,
 ) -> Outcome {
-    let out = finish_ag(p, cem, opts);
-    if !opts.solids {
-        return out;
-    }
-    let root = Answer::new(p, cem.clone(), out);
-    if root.sinks.is_empty() {
-        return root.out;
+    separate(p, Answer::of(p, cem.clone(), opts), prior, opts).out
+}
+
+/// The search for an answer whose solids neither sink into each other nor float (module
+/// doc): a beam over chains of up to `MAX_PINS` hypotheses, at most `MAX_TRIALS` of them.
+pub(super) fn separate(p: &Problem, root: Answer, prior: Prior, opts: &Options) -> Answer {
+    if !opts.solids || root.sound() {
+        return root;
     }
     let mut best: Option<Answer> = None;
     let mut tried: Vec<Vec<usize>> = Vec::new();
     let mut frontier = vec![root.clone()];
-    for _ in 0..MAX_PINS {
+    'pins: for _ in 0..MAX_PINS {
         let mut next: Vec<Answer> = Vec::new();
         for node in &frontier {
-            for c in hypotheses(&node.state, &node.sinks) {
+            for (c, k) in moves(p, node) {
                 let mut s = node.state.clone();
                 s.pinned[c] = true;
                 s.banned[c] = false;
-                let pins: Vec<usize> = (0..s.pinned.len()).filter(|&k| s.pinned[k]).collect();
+                let mut pins: Vec<usize> = (0..s.pinned.len()).filter(|&k| s.pinned[k]).collect();
+                pins.push(usize::MAX - k);
                 if tried.contains(&pins) {
                     continue;
                 }
+                if tried.len() == MAX_TRIALS {
+                    break 'pins;
+                }
                 tried.push(pins);
+                reenter(p, &mut s, k, c, prior, opts);
                 settle(p, &mut s, prior, opts);
-                let o = finish_ag(p, &s, opts);
+                let a = Answer::of(p, s, opts);
                 let far = (0..p.n()).any(|i| {
-                    p.var[i].is_some() && p.obs_residual(i, &o.poses[i]).0.norm_squared() > OBS_GATE
+                    p.var[i].is_some()
+                        && p.obs_residual(i, &a.out.poses[i]).0.norm_squared() > OBS_GATE
                 });
-                if !o.converged || far {
+                if !a.out.converged || far {
                     continue;
                 }
-                let a = Answer::new(p, s, o);
                 if a.depth < root.depth - BETTER_MM
                     && best.as_ref().is_none_or(|b| a.better_than(b))
                 {
                     best = Some(a.clone());
                 }
-                if !a.sinks.is_empty() && a.depth <= node.depth + BETTER_MM {
+                if !a.sound() && a.depth <= node.depth + BETTER_MM {
                     next.push(a);
                 }
             }
         }
-        if best.as_ref().is_some_and(|b| b.sinks.is_empty()) {
+        if best.as_ref().is_some_and(|b| b.sound()) {
             break;
         }
         next.sort_by(|x, y| {
@@ -210,13 +290,63 @@ pub(super) fn finish_separated(
         next.truncate(BEAM);
         frontier = next;
     }
-    best.unwrap_or(root).out
+    best.unwrap_or(root)
+}
+
+/// Part `k` enters again with candidate `c` taken first: its other relations are dropped
+/// and decided anew around `c`, the rest of the scene held, as it was when it entered.
+fn reenter(p: &Problem, s: &mut CemOutcome, k: usize, c: usize, prior: Prior, opts: &Options) {
+    for &d in s.graph.of_part(k) {
+        if !s.pinned[d] {
+            s.on[d] = false;
+        }
+    }
+    s.on[c] = false;
+    s.poses[k] = p.obs[k];
+    s.noise.fill(None);
+    let active = vec![true; p.n()];
+    enter_part(
+        p,
+        &s.graph,
+        &mut s.poses,
+        &mut s.on,
+        &s.banned,
+        &mut s.noise,
+        &active,
+        k,
+        Some(c),
+        prior,
+        opts,
+    );
+    s.noise.fill(None);
+    relieve(p, s, &active, k, opts);
+}
+
+/// Each hypothesis with the part that enters again: for a sink, either part (the later
+/// one first); for a floating part, that part.
+fn moves(p: &Problem, node: &Answer) -> Vec<(usize, usize)> {
+    let mut out = Vec::new();
+    for c in hypotheses(p, node) {
+        let cand = node.state.graph.candidates[c];
+        let (a, b) = (cand.a.min(cand.b), cand.a.max(cand.b));
+        for k in [b, a] {
+            let floats = node.floating.contains(&a) || node.floating.contains(&b);
+            if p.var[k].is_some() && (!floats || node.floating.contains(&k)) {
+                out.push((c, k));
+            }
+        }
+    }
+    out
 }
 
 /// The candidates between each of the deepest sinking pairs that are not chosen, colinear
-/// first (a shaft put through the hole it passes beside), each kind by candidate order.
-fn hypotheses(s: &CemOutcome, sinks: &[Sink]) -> Vec<usize> {
-    let mut deepest: Vec<&Sink> = sinks.iter().collect();
+/// first (a shaft put through the hole it passes beside), each kind by candidate order;
+/// then for each floating part the candidates that would set a downward face of it on
+/// another part, the nearest to holding first.
+fn hypotheses(p: &Problem, node: &Answer) -> Vec<usize> {
+    let s = &node.state;
+    let open = |c: usize| !s.on[c] && !s.pinned[c] && s.graph.plausible[c];
+    let mut deepest: Vec<&Sink> = node.sinks.iter().collect();
     deepest.sort_by(|x, y| y.depth.total_cmp(&x.depth));
     let mut out = Vec::new();
     for sink in deepest.into_iter().take(PAIRS) {
@@ -227,15 +357,49 @@ fn hypotheses(s: &CemOutcome, sinks: &[Sink]) -> Vec<usize> {
             .copied()
             .filter(|&c| {
                 let cand = &s.graph.candidates[c];
-                (cand.a == sink.b || cand.b == sink.b)
-                    && !s.on[c]
-                    && !s.pinned[c]
-                    && s.graph.plausible[c]
+                (cand.a == sink.b || cand.b == sink.b) && open(c)
             })
             .collect();
-        hs.sort_by_key(|&c| (s.graph.candidates[c].kind() != RelationKind::Colinear, c));
+        hs.sort_by(|&c, &d| {
+            let key = |c: usize| {
+                let cand = &s.graph.candidates[c];
+                (
+                    cand.kind() != RelationKind::Colinear,
+                    p.relation_residual(cand, &node.out.poses),
+                )
+            };
+            key(c).partial_cmp(&key(d)).expect("finite")
+        });
         hs.truncate(PER_PAIR);
         out.extend(hs);
     }
+    let x = &node.out.poses;
+    for &i in node.floating.iter().take(PAIRS) {
+        let mut hs: Vec<(usize, f64)> = s
+            .graph
+            .of_part(i)
+            .iter()
+            .copied()
+            .filter(|&c| {
+                let cand = &s.graph.candidates[c];
+                open(c)
+                    && cand.kind() == RelationKind::Coplanar
+                    && if cand.a == i {
+                        rests_on(p, x, cand.a, cand.pair.fa, cand.b, cand.pair.fb)
+                    } else {
+                        rests_on(p, x, cand.b, cand.pair.fb, cand.a, cand.pair.fa)
+                    }
+            })
+            .map(|c| (c, p.relation_residual(&s.graph.candidates[c], x)))
+            .collect();
+        hs.sort_by(|a, b| a.1.total_cmp(&b.1));
+        out.extend(hs.into_iter().take(PER_PAIR).map(|(c, _)| c));
+    }
+    let mut seen = Vec::new();
+    out.retain(|c| {
+        let new = !seen.contains(c);
+        seen.push(*c);
+        new
+    });
     out
 }
