@@ -27,7 +27,7 @@
 //! across a hole). An unsupported part counts as `UNSUPPORTED_MM` of sinking, and its
 //! hypotheses are the candidates that would set a downward face of it on another part.
 
-use super::cem::{enter_part, relieve, settle, CemOutcome};
+use super::cem::{chosen, enter_part, relieve, settle, CemOutcome};
 use super::{finish_ag, Options, Outcome, Prior, Problem};
 use crate::arm::collision::{part_solids, penetration, Solid};
 use crate::geometry::{Pose, RelationKind};
@@ -52,6 +52,9 @@ const MAX_PINS: usize = 2;
 const PER_PAIR: usize = 2;
 /// Sinking pairs whose hypotheses are weighed, the deepest first.
 const PAIRS: usize = 3;
+/// The search mends a few local faults; an answer with more (a large scene gone wrong in
+/// many places) is returned as it is: weighing hypotheses for each would cost seconds.
+const MAX_FAULTS: usize = 6;
 /// Hypotheses weighed per answer at most.
 const MAX_TRIALS: usize = 16;
 /// Answers carried from one pin to the next.
@@ -141,28 +144,56 @@ pub fn sinking(p: &Problem, x: &[Pose], rels: &[Candidate]) -> Vec<Sink> {
     out
 }
 
-/// An answer: the CEM state it comes from, its refinement, and what is wrong with it
-/// physically.
+/// An answer: the CEM state it comes from, the poses and relations it is judged at, and
+/// what is wrong with it physically. A hypothesis is judged at its CEM poses (the chosen
+/// relations hold there to `Options::inconsistent_mm`), which is enough to see solids
+/// sink by a millimetre; only the answer kept is refined.
 #[derive(Clone)]
 pub(super) struct Answer {
     pub state: CemOutcome,
-    pub out: Outcome,
+    pub poses: Vec<Pose>,
+    /// The refinement, for a refined answer.
+    pub out: Option<Outcome>,
     pub sinks: Vec<Sink>,
     pub floating: Vec<usize>,
     /// Sinking in all, mm, an unsupported part counted as `UNSUPPORTED_MM`.
     pub depth: f64,
-    /// χ² of the observations at the refined poses.
+    /// χ² of the observations at the poses.
     pub cost: f64,
 }
 
 impl Answer {
     /// Refines the state (`finish_ag`) and checks the result.
-    pub fn of(p: &Problem, state: CemOutcome, opts: &Options) -> Answer {
+    pub fn refined(p: &Problem, state: CemOutcome, opts: &Options) -> Answer {
         let out = finish_ag(p, &state, opts);
+        Answer::judged(
+            p,
+            state,
+            out.poses.clone(),
+            out.relations.clone(),
+            Some(out),
+            opts,
+        )
+    }
+
+    /// Checks the state at its CEM poses with its chosen relations.
+    fn unrefined(p: &Problem, state: CemOutcome, opts: &Options) -> Answer {
+        let (poses, relations) = (state.poses.clone(), chosen(&state.graph, &state.on));
+        Answer::judged(p, state, poses, relations, None, opts)
+    }
+
+    fn judged(
+        p: &Problem,
+        state: CemOutcome,
+        poses: Vec<Pose>,
+        relations: Vec<Candidate>,
+        out: Option<Outcome>,
+        opts: &Options,
+    ) -> Answer {
         let (sinks, floating) = if opts.solids {
             (
-                sinking(p, &out.poses, &out.relations),
-                unsupported(p, &out.poses, &out.relations),
+                sinking(p, &poses, &relations),
+                unsupported(p, &poses, &relations),
             )
         } else {
             (Vec::new(), Vec::new())
@@ -170,8 +201,9 @@ impl Answer {
         Answer {
             depth: sinks.iter().map(|s| s.depth).sum::<f64>()
                 + UNSUPPORTED_MM * floating.len() as f64,
-            cost: p.obs_cost(&out.poses),
+            cost: p.obs_cost(&poses),
             state,
+            poses,
             out,
             sinks,
             floating,
@@ -231,13 +263,16 @@ pub(super) fn finish_separated(
     prior: Prior,
     opts: &Options,
 ) -> Outcome {
-    separate(p, Answer::of(p, cem.clone(), opts), prior, opts).out
+    let root = Answer::refined(p, cem.clone(), opts);
+    let kept = separate(p, root, prior, opts);
+    kept.out.expect("separate keeps a refined answer")
 }
 
 /// The search for an answer whose solids neither sink into each other nor float (module
 /// doc): a beam over chains of up to `MAX_PINS` hypotheses, at most `MAX_TRIALS` of them.
 pub(super) fn separate(p: &Problem, root: Answer, prior: Prior, opts: &Options) -> Answer {
-    if !opts.solids || root.sound() {
+    let faults = root.sinks.len() + root.floating.len();
+    if !opts.solids || faults == 0 || faults > MAX_FAULTS {
         return root;
     }
     let mut best: Option<Answer> = None;
@@ -261,12 +296,11 @@ pub(super) fn separate(p: &Problem, root: Answer, prior: Prior, opts: &Options) 
                 tried.push(pins);
                 reenter(p, &mut s, k, c, prior, opts);
                 settle(p, &mut s, prior, opts);
-                let a = Answer::of(p, s, opts);
+                let a = Answer::unrefined(p, s, opts);
                 let far = (0..p.n()).any(|i| {
-                    p.var[i].is_some()
-                        && p.obs_residual(i, &a.out.poses[i]).0.norm_squared() > OBS_GATE
+                    p.var[i].is_some() && p.obs_residual(i, &a.poses[i]).0.norm_squared() > OBS_GATE
                 });
-                if !a.out.converged || far {
+                if !a.state.settled || far {
                     continue;
                 }
                 if a.depth < root.depth - BETTER_MM
@@ -290,7 +324,18 @@ pub(super) fn separate(p: &Problem, root: Answer, prior: Prior, opts: &Options) 
         next.truncate(BEAM);
         frontier = next;
     }
-    best.unwrap_or(root)
+    match best {
+        Some(b) => {
+            let r = Answer::refined(p, b.state, opts);
+            let converged = r.out.as_ref().is_some_and(|o| o.converged);
+            if converged && r.depth < root.depth - BETTER_MM {
+                r
+            } else {
+                root
+            }
+        }
+        None => root,
+    }
 }
 
 /// Part `k` enters again with candidate `c` taken first: its other relations are dropped
@@ -365,7 +410,7 @@ fn hypotheses(p: &Problem, node: &Answer) -> Vec<usize> {
                 let cand = &s.graph.candidates[c];
                 (
                     cand.kind() != RelationKind::Colinear,
-                    p.relation_residual(cand, &node.out.poses),
+                    p.relation_residual(cand, &node.poses),
                 )
             };
             key(c).partial_cmp(&key(d)).expect("finite")
@@ -373,7 +418,7 @@ fn hypotheses(p: &Problem, node: &Answer) -> Vec<usize> {
         hs.truncate(PER_PAIR);
         out.extend(hs);
     }
-    let x = &node.out.poses;
+    let x = &node.poses;
     for &i in node.floating.iter().take(PAIRS) {
         let mut hs: Vec<(usize, f64)> = s
             .graph
