@@ -150,7 +150,8 @@ pub fn sinking(p: &Problem, x: &[Pose], rels: &[Candidate]) -> Vec<Sink> {
 /// sink by a millimetre; only the answer kept is refined.
 #[derive(Clone)]
 pub(super) struct Answer {
-    pub state: CemOutcome,
+    /// The state, where the answer may be searched from.
+    pub state: Option<CemOutcome>,
     pub poses: Vec<Pose>,
     /// The refinement, for a refined answer.
     pub out: Option<Outcome>,
@@ -166,34 +167,28 @@ impl Answer {
     /// Refines the state (`finish_ag`) and checks the result.
     pub fn refined(p: &Problem, state: CemOutcome, opts: &Options) -> Answer {
         let out = finish_ag(p, &state, opts);
-        Answer::judged(
-            p,
-            state,
-            out.poses.clone(),
-            out.relations.clone(),
-            Some(out),
-            opts,
-        )
+        let (poses, relations) = (out.poses.clone(), out.relations.clone());
+        Answer::judged(p, Some(state), poses, &relations, Some(out), opts)
     }
 
     /// Checks the state at its CEM poses with its chosen relations.
     fn unrefined(p: &Problem, state: CemOutcome, opts: &Options) -> Answer {
         let (poses, relations) = (state.poses.clone(), chosen(&state.graph, &state.on));
-        Answer::judged(p, state, poses, relations, None, opts)
+        Answer::judged(p, Some(state), poses, &relations, None, opts)
     }
 
     fn judged(
         p: &Problem,
-        state: CemOutcome,
+        state: Option<CemOutcome>,
         poses: Vec<Pose>,
-        relations: Vec<Candidate>,
+        relations: &[Candidate],
         out: Option<Outcome>,
         opts: &Options,
     ) -> Answer {
         let (sinks, floating) = if opts.solids {
             (
-                sinking(p, &poses, &relations),
-                unsupported(p, &poses, &relations),
+                sinking(p, &poses, relations),
+                unsupported(p, &poses, relations),
             )
         } else {
             (Vec::new(), Vec::new())
@@ -208,6 +203,12 @@ impl Answer {
             sinks,
             floating,
         }
+    }
+
+    /// Whether the search should weigh hypotheses for it: faults, but not too many.
+    fn mendable(&self) -> bool {
+        let faults = self.sinks.len() + self.floating.len();
+        faults > 0 && faults <= MAX_FAULTS
     }
 
     pub fn sound(&self) -> bool {
@@ -256,14 +257,27 @@ pub fn unsupported(p: &Problem, x: &[Pose], rels: &[Candidate]) -> Vec<usize> {
         .collect()
 }
 
-/// AG's refinement of a CEM state, then `separate`.
+/// AG's refinement of a CEM state, then `separate` when the answer has faults it can
+/// mend (the state is copied only then).
 pub(super) fn finish_separated(
     p: &Problem,
     cem: &CemOutcome,
     prior: Prior,
     opts: &Options,
 ) -> Outcome {
-    let root = Answer::refined(p, cem.clone(), opts);
+    let out = finish_ag(p, cem, opts);
+    if !opts.solids {
+        return out;
+    }
+    let (poses, relations) = (out.poses.clone(), out.relations.clone());
+    let root = Answer::judged(p, None, poses, &relations, Some(out), opts);
+    if !root.mendable() {
+        return root.out.expect("refined");
+    }
+    let root = Answer {
+        state: Some(cem.clone()),
+        ..root
+    };
     let kept = separate(p, root, prior, opts);
     kept.out.expect("separate keeps a refined answer")
 }
@@ -271,36 +285,38 @@ pub(super) fn finish_separated(
 /// The search for an answer whose solids neither sink into each other nor float (module
 /// doc): a beam over chains of up to `MAX_PINS` hypotheses, at most `MAX_TRIALS` of them.
 pub(super) fn separate(p: &Problem, root: Answer, prior: Prior, opts: &Options) -> Answer {
-    let faults = root.sinks.len() + root.floating.len();
-    if !opts.solids || faults == 0 || faults > MAX_FAULTS {
+    if !opts.solids || !root.mendable() {
         return root;
     }
     let mut best: Option<Answer> = None;
-    let mut tried: Vec<Vec<usize>> = Vec::new();
+    // A hypothesis is its pinned candidates and the part that entered again.
+    let mut tried: Vec<(Vec<usize>, usize)> = Vec::new();
     let mut frontier = vec![root.clone()];
     'pins: for _ in 0..MAX_PINS {
         let mut next: Vec<Answer> = Vec::new();
         for node in &frontier {
             for (c, k) in moves(p, node) {
-                let mut s = node.state.clone();
+                let mut s = node
+                    .state
+                    .clone()
+                    .expect("searched answers keep their state");
                 s.pinned[c] = true;
                 s.banned[c] = false;
-                let mut pins: Vec<usize> = (0..s.pinned.len()).filter(|&k| s.pinned[k]).collect();
-                pins.push(usize::MAX - k);
-                if tried.contains(&pins) {
+                let pins: Vec<usize> = (0..s.pinned.len()).filter(|&d| s.pinned[d]).collect();
+                if tried.contains(&(pins.clone(), k)) {
                     continue;
                 }
                 if tried.len() == MAX_TRIALS {
                     break 'pins;
                 }
-                tried.push(pins);
+                tried.push((pins, k));
                 reenter(p, &mut s, k, c, prior, opts);
                 settle(p, &mut s, prior, opts);
                 let a = Answer::unrefined(p, s, opts);
                 let far = (0..p.n()).any(|i| {
                     p.var[i].is_some() && p.obs_residual(i, &a.poses[i]).0.norm_squared() > OBS_GATE
                 });
-                if !a.state.settled || far {
+                if !a.state.as_ref().is_some_and(|s| s.settled) || far {
                     continue;
                 }
                 if a.depth < root.depth - BETTER_MM
@@ -326,7 +342,7 @@ pub(super) fn separate(p: &Problem, root: Answer, prior: Prior, opts: &Options) 
     }
     match best {
         Some(b) => {
-            let r = Answer::refined(p, b.state, opts);
+            let r = Answer::refined(p, b.state.expect("a hypothesis keeps its state"), opts);
             let converged = r.out.as_ref().is_some_and(|o| o.converged);
             if converged && r.depth < root.depth - BETTER_MM {
                 r
@@ -370,9 +386,12 @@ fn reenter(p: &Problem, s: &mut CemOutcome, k: usize, c: usize, prior: Prior, op
 /// Each hypothesis with the part that enters again: for a sink, either part (the later
 /// one first); for a floating part, that part.
 fn moves(p: &Problem, node: &Answer) -> Vec<(usize, usize)> {
+    let Some(state) = node.state.as_ref() else {
+        return Vec::new();
+    };
     let mut out = Vec::new();
-    for c in hypotheses(p, node) {
-        let cand = node.state.graph.candidates[c];
+    for c in hypotheses(p, node, state) {
+        let cand = state.graph.candidates[c];
         let (a, b) = (cand.a.min(cand.b), cand.a.max(cand.b));
         for k in [b, a] {
             let floats = node.floating.contains(&a) || node.floating.contains(&b);
@@ -385,11 +404,10 @@ fn moves(p: &Problem, node: &Answer) -> Vec<(usize, usize)> {
 }
 
 /// The candidates between each of the deepest sinking pairs that are not chosen, colinear
-/// first (a shaft put through the hole it passes beside), each kind by candidate order;
+/// first (a shaft put through the hole it passes beside), the nearest to holding first;
 /// then for each floating part the candidates that would set a downward face of it on
 /// another part, the nearest to holding first.
-fn hypotheses(p: &Problem, node: &Answer) -> Vec<usize> {
-    let s = &node.state;
+fn hypotheses(p: &Problem, node: &Answer, s: &CemOutcome) -> Vec<usize> {
     let open = |c: usize| !s.on[c] && !s.pinned[c] && s.graph.plausible[c];
     let mut deepest: Vec<&Sink> = node.sinks.iter().collect();
     deepest.sort_by(|x, y| y.depth.total_cmp(&x.depth));
