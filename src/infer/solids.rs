@@ -62,7 +62,8 @@ const BEAM: usize = 3;
 /// An answer must sink less than the one it replaces by this much in all, mm.
 const BETTER_MM: f64 = 0.5;
 /// χ² of 6 degrees of freedom at 1 − 1e-4: an answer that takes any part further than
-/// this from its observation explains the solids away at the observations' expense.
+/// this from its observation (and further than the first answer had it) explains the
+/// solids away at the observations' expense.
 const OBS_GATE: f64 = 27.86;
 
 /// A pair of parts whose solids sink into each other, and the depth, mm.
@@ -314,7 +315,10 @@ pub(super) fn separate(p: &Problem, root: Answer, prior: Prior, opts: &Options) 
                 settle(p, &mut s, prior, opts);
                 let a = Answer::unrefined(p, s, opts);
                 let far = (0..p.n()).any(|i| {
-                    p.var[i].is_some() && p.obs_residual(i, &a.poses[i]).0.norm_squared() > OBS_GATE
+                    let chi2 = |x: &[Pose]| p.obs_residual(i, &x[i]).0.norm_squared();
+                    p.var[i].is_some()
+                        && chi2(&a.poses) > OBS_GATE
+                        && chi2(&a.poses) > chi2(&root.poses)
                 });
                 if !a.state.as_ref().is_some_and(|s| s.settled) || far {
                     continue;
