@@ -22,24 +22,25 @@ pub const MAX_PENETRATION_MM: f64 = 1.5;
 
 /// Shapes of a part type that are cylinders coaxial with each of its axes.
 pub fn coaxial_shapes(t: &PartType) -> Vec<Vec<usize>> {
-    t.axes
+    (0..t.axes.len()).map(|f| coaxial_to(t, f)).collect()
+}
+
+/// Shapes of a part type that are cylinders coaxial with its axis `f`.
+fn coaxial_to(t: &PartType, f: usize) -> Vec<usize> {
+    let ax = &t.axes[f];
+    t.shapes
         .iter()
-        .map(|ax| {
-            t.shapes
-                .iter()
-                .enumerate()
-                .filter(|(_, s)| {
-                    if !matches!(s.kind, ShapeKind::Cylinder { .. }) {
-                        return false;
-                    }
-                    let z = s.part_from_shape.rotation * Vector3::z();
-                    let c = s.part_from_shape.translation.vector - ax.point.coords;
-                    let perp = c - ax.direction.into_inner() * ax.direction.dot(&c);
-                    z.cross(&ax.direction).norm() < 1e-6 && perp.norm() < 1e-6
-                })
-                .map(|(i, _)| i)
-                .collect()
+        .enumerate()
+        .filter(|(_, s)| {
+            if !matches!(s.kind, ShapeKind::Cylinder { .. }) {
+                return false;
+            }
+            let z = s.part_from_shape.rotation * Vector3::z();
+            let c = s.part_from_shape.translation.vector - ax.point.coords;
+            let perp = c - ax.direction.into_inner() * ax.direction.dot(&c);
+            z.cross(&ax.direction).norm() < 1e-6 && perp.norm() < 1e-6
         })
+        .map(|(i, _)| i)
         .collect()
 }
 
@@ -90,7 +91,9 @@ fn room_around(t: &PartType, coax: &[usize], f: usize) -> f64 {
 /// narrowest cylinder about its axis, when it is narrower than the room the other side
 /// has about its axis (`room_around`). At most one shape per side.
 pub fn shafts(ta: &PartType, fa: usize, tb: &PartType, fb: usize) -> (Vec<usize>, Vec<usize>) {
-    let (ca, cb) = (&coaxial_shapes(ta)[fa], &coaxial_shapes(tb)[fb]);
+    // Only the two axes' shapes: the base plate alone has 81 axes, and this runs for every
+    // colinear candidate.
+    let (ca, cb) = (&coaxial_to(ta, fa), &coaxial_to(tb, fb));
     let side = |t: &PartType, coax: &[usize], room: f64| -> Vec<usize> {
         coax.iter()
             .copied()

@@ -145,8 +145,8 @@ pub fn sinking(p: &Problem, x: &[Pose], rels: &[Candidate]) -> Vec<Sink> {
     out
 }
 
-/// An answer: the CEM state it comes from, the poses and relations it is judged at, and
-/// what is wrong with it physically. A hypothesis is judged at its CEM poses (the chosen
+/// An answer: the CEM state it comes from, the poses it is judged at (with the refined or
+/// the chosen relations), and what is wrong with it physically. A hypothesis is judged at its CEM poses (the chosen
 /// relations hold there to `Options::inconsistent_mm`), which is enough to see solids
 /// sink by a millimetre; only the answer kept is refined.
 #[derive(Clone)]
