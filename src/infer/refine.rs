@@ -11,8 +11,7 @@
 //! consistent by construction, and equal to J δ = −f wherever that is solvable.
 //!
 //! Stopping: converged when the constraints hold to `TARGET_MM` and a step moves no
-//! feature by more than `STEP_MM` (or the steps stop shrinking below `STEP_FLOOR_MM`, or
-//! one a thousandth of the step before says the next would be that small). A
+//! feature by more than `STEP_MM` (or the steps stop shrinking below `STEP_FLOOR_MM`). A
 //! start far from the constraints is first brought near them by the soft-penalty fit of
 //! eq. 9, so that the SQP does not leap into another local optimum. A set of relations
 //! that cannot hold together shows as a residual that stops falling, and the SQP gives up
@@ -37,11 +36,6 @@ const TARGET_MM: f64 = 1e-9;
 /// shrunk: the QP's rounding then moves the iterates as much as the convergence.
 const STEP_MM: f64 = 1e-8;
 const STEP_FLOOR_MM: f64 = 1e-6;
-/// A step of at most `SUPERLINEAR_MM` that is a thousandth of the one before is in the
-/// SQP's superlinear regime: the next moves the features by at most a thousandth of it,
-/// 1e-7 mm, and is not taken (it would cost a QP for nothing an observation can tell).
-const SUPERLINEAR_MM: f64 = 1e-4;
-const SUPERLINEAR_RATIO: f64 = 1e-3;
 /// Clarabel's tolerances for each QP. The SQP is the outer loop: a step solved to 1e-6
 /// relative still converges it, and the constraints are made exact by the restoration
 /// steps, not by the QP. At clarabel's default 1e-8 the first QP of a refinement — the
@@ -308,9 +302,7 @@ pub fn refine(p: &Problem, x0: &[Pose], cons: &[Candidate], max_iter: usize) -> 
         x = p.retract_all(&x, &delta);
         let step = step_mm(p, &extents, &delta);
         let worst = residuals(p, &x, cons).iter().cloned().fold(0.0, f64::max);
-        let settled = step <= STEP_MM
-            || (step <= STEP_FLOOR_MM && step > 0.5 * last_step)
-            || (step <= SUPERLINEAR_MM && step <= SUPERLINEAR_RATIO * last_step);
+        let settled = step <= STEP_MM || (step <= STEP_FLOOR_MM && step > 0.5 * last_step);
         last_step = step;
         if qp_solved && worst <= TARGET_MM && settled {
             break;
