@@ -258,18 +258,33 @@ pub fn unsupported(p: &Problem, x: &[Pose], rels: &[Candidate]) -> Vec<usize> {
         .collect()
 }
 
-/// AG's refinement of a CEM state, then `separate` when the answer has faults it can
-/// mend (the state is copied only then).
+/// AG's refinement of a CEM state, with `separate` where the answer has faults it can
+/// mend. The CEM answer is judged first, at its own poses: where it has faults the search
+/// runs from it, and the root is refined only when no hypothesis beats it — a refinement
+/// costs as much as several hypotheses. A CEM answer without faults is refined and judged
+/// again, and searched from if the refinement shows one.
 pub(super) fn finish_separated(
     p: &Problem,
     cem: &CemOutcome,
     prior: Prior,
     opts: &Options,
 ) -> Outcome {
-    let out = finish_ag(p, cem, opts);
     if !opts.solids {
-        return out;
+        return finish_ag(p, cem, opts);
     }
+    let relations = chosen(&cem.graph, &cem.on);
+    let early = Answer::judged(p, None, cem.poses.clone(), &relations, None, opts);
+    if early.mendable() {
+        let root = Answer {
+            state: Some(cem.clone()),
+            ..early
+        };
+        if let Some(kept) = separate(p, &root, prior, opts) {
+            return kept.out.expect("separate keeps a refined answer");
+        }
+        return finish_ag(p, cem, opts);
+    }
+    let out = finish_ag(p, cem, opts);
     let (poses, relations) = (out.poses.clone(), out.relations.clone());
     let root = Answer::judged(p, None, poses, &relations, Some(out), opts);
     if !root.mendable() {
@@ -279,15 +294,18 @@ pub(super) fn finish_separated(
         state: Some(cem.clone()),
         ..root
     };
-    let kept = separate(p, root, prior, opts);
-    kept.out.expect("separate keeps a refined answer")
+    match separate(p, &root, prior, opts) {
+        Some(kept) => kept.out.expect("separate keeps a refined answer"),
+        None => root.out.expect("refined"),
+    }
 }
 
 /// The search for an answer whose solids neither sink into each other nor float (module
 /// doc): a beam over chains of up to `MAX_PINS` hypotheses, at most `MAX_TRIALS` of them.
-pub(super) fn separate(p: &Problem, root: Answer, prior: Prior, opts: &Options) -> Answer {
+/// The refined answer that beats `root`, if one does.
+pub(super) fn separate(p: &Problem, root: &Answer, prior: Prior, opts: &Options) -> Option<Answer> {
     if !opts.solids || !root.mendable() {
-        return root;
+        return None;
     }
     let mut best: Option<Answer> = None;
     // A hypothesis is its pinned candidates and the part that entered again.
@@ -344,18 +362,10 @@ pub(super) fn separate(p: &Problem, root: Answer, prior: Prior, opts: &Options) 
         next.truncate(BEAM);
         frontier = next;
     }
-    match best {
-        Some(b) => {
-            let r = Answer::refined(p, b.state.expect("a hypothesis keeps its state"), opts);
-            let converged = r.out.as_ref().is_some_and(|o| o.converged);
-            if converged && r.depth < root.depth - BETTER_MM {
-                r
-            } else {
-                root
-            }
-        }
-        None => root,
-    }
+    let b = best?;
+    let r = Answer::refined(p, b.state.expect("a hypothesis keeps its state"), opts);
+    let converged = r.out.as_ref().is_some_and(|o| o.converged);
+    (converged && r.depth < root.depth - BETTER_MM).then_some(r)
 }
 
 /// Part `k` enters again with candidate `c` taken first: its other relations are dropped
