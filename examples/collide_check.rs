@@ -7,7 +7,7 @@ use teachcell::eval::metrics::score;
 use teachcell::eval::{noise::observe, noise::LEVELS, paper::truth_relations, tasks::paper_tasks};
 use teachcell::geometry::Pose;
 use teachcell::graph::{Candidate, CompatCache};
-use teachcell::infer::{run, Method, Options, Prior, Problem};
+use teachcell::infer::{refine, run, spanning, Method, Options, Prior, Problem};
 
 fn sinking(p: &Problem, x: &[Pose], rels: &[Candidate]) -> Vec<(usize, usize, f64)> {
     teachcell::infer::sinking(p, x, rels)
@@ -70,12 +70,19 @@ fn main() {
                     good += 1;
                     good_hit += usize::from(!sink.is_empty());
                 }
+                // The observations' χ² at AG's answer and at eq. 10 with the true
+                // relations: where AG's is lower, the observations alone prefer it.
+                let limit = refine(&p, &p.obs, &spanning(&p, &truth), 50);
                 println!(
-                    "{} N{} seed {seed}: F {:.3} et {:.2} truth-sinks {} sinks [{}]",
+                    "{} N{} seed {seed}: F {:.3} et {:.2} er {:.3} (limit {:.3}) chi2 ag {:.1} truth {:.1} truth-sinks {} sinks [{}]",
                     task.name,
                     li + 1,
                     sc.f,
                     sc.err_trans,
+                    sc.err_rot,
+                    score(&s, &limit.poses, &truth, &truth).err_rot,
+                    p.obs_cost(&o.poses),
+                    p.obs_cost(&limit.poses),
                     t_sink.len(),
                     names.join(", ")
                 );

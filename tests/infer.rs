@@ -254,6 +254,35 @@ fn answers_with_solids_sinking_or_floating_are_mended() {
     }
 }
 
+/// t8's slat lies across two rows of cubes with its holes over theirs; 5 mm aside, its
+/// side is flush with all of theirs, and from the slat's observation at 2 mm the two are
+/// hard to tell. Under the paper's τ test the normalised offsets of the two alternatives
+/// are alike and CEM took the flush one in these trials; weighed as likelihoods against
+/// offsets spread over the scene (`Options::offset_spread`), the holes that line up to a
+/// fraction of their deviation win, and every true relation is found.
+#[test]
+fn holes_lined_up_beat_sides_flush_when_offsets_are_weighed_by_likelihood() {
+    let cat = kit();
+    let tasks = paper_tasks(&cat).unwrap();
+    let task = tasks.iter().find(|t| t.name == "t8_double_deck").unwrap();
+    let mut cache = CompatCache::new();
+    for seed in [6100, 6101, 6102] {
+        let s = observe(&task.scene, 2.0, 2.0, seed);
+        let p = Problem::new(&cat, &s);
+        let truth = truth_relations(&p, &s);
+        let ag = Method::Ag(Prior::ExactPair);
+        let paper = Options {
+            offset_spread: false,
+            ..Options::default()
+        };
+        let before = run(&p, ag, &paper, &mut cache);
+        assert!(f_measure(&before.relations, &truth).0 < 0.95, "seed {seed}");
+        let after = run(&p, ag, &Options::default(), &mut cache);
+        assert!(after.converged);
+        assert_eq!(f_measure(&after.relations, &truth).0, 1.0, "seed {seed}");
+    }
+}
+
 fn tmp(name: &str) -> std::path::PathBuf {
     let d = std::env::temp_dir().join(format!("teachcell-test-{}", std::process::id()));
     std::fs::create_dir_all(&d).unwrap();

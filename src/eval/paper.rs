@@ -97,6 +97,7 @@ pub fn evaluate(
             let paper = Options {
                 contact_prior: false,
                 solids: false,
+                offset_spread: false,
                 ..opts.clone()
             };
             let o = run(&p, Method::Ag(Prior::Cliques), &paper, cache);

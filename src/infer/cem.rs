@@ -14,7 +14,7 @@ use super::mstep::m_step;
 use super::problem::Problem;
 use super::Options;
 use crate::geometry::{Pose, RelationKind, Row};
-use crate::graph::errors::{pair_errors, PartNoise, WorldFeatures};
+use crate::graph::errors::{pair_errors, PairErrors, PartNoise, WorldFeatures};
 use crate::graph::{Candidate, CompatCache, Graph};
 use nalgebra::Matrix6;
 use std::collections::HashMap;
@@ -63,6 +63,48 @@ pub fn tau(opts: &Options, kind: RelationKind) -> f64 {
         RelationKind::Coplanar => opts.tau_coplanar,
         RelationKind::Colinear => opts.tau_colinear,
     }
+}
+
+/// A candidate's gain: the log-odds of its holding against not, from its angle and
+/// offset errors `e` against their predicted variances.
+///
+/// The paper's test (`Options::offset_spread` off) takes a relation whose normalised
+/// error is within a χ² quantile τ. Normalised, a 5 mm offset at 4 mm noise is as
+/// plausible as 1 mm at 1 mm, and a cube standing freely 13 mm from the plate's nearest
+/// hole is snapped onto it at N4; while the same threshold, at a part that its relations
+/// already hold to 0.1 mm, takes nothing from how sharp the coincidence is. Ours weighs the
+/// offset as a likelihood ratio: on, Gaussian at its predicted variance; off, spread
+/// evenly over the scene (`Problem::spread_mm` per dimension of the offset). The angle
+/// keeps the paper's test: assembled parts stand square to each other, so a parallel pair
+/// of features says little either way and no density for unrelated angles would be more
+/// than a guess.
+#[allow(clippy::too_many_arguments)]
+pub(super) fn gain_of(
+    p: &Problem,
+    e: &PairErrors,
+    wa: &WorldFeatures,
+    na: &PartNoise,
+    wb: &WorldFeatures,
+    nb: &PartNoise,
+    kind: RelationKind,
+    opts: &Options,
+) -> f64 {
+    let (va, vo) = e.variances(wa, na, wb, nb, kind);
+    let (a2, o2) = (e.angle.powi(2) / va, e.offset.powi(2) / vo);
+    let log_odds = if opts.offset_spread {
+        // A plane's offset is a distance along its normal, an axis's a point in the plane
+        // across it.
+        let dof = match kind {
+            RelationKind::Coplanar => 1.0,
+            RelationKind::Colinear => 2.0,
+        };
+        0.5 * (opts.tau_angle - a2)
+            + dof * (p.spread_mm.ln() - 0.5 * (std::f64::consts::TAU * vo).ln())
+            - 0.5 * o2
+    } else {
+        0.5 * (tau(opts, kind) - a2 - o2)
+    };
+    log_odds + opts.prior_log_odds
 }
 
 pub(super) fn information(p: &Problem, i: usize) -> Matrix6<f64> {
@@ -179,8 +221,7 @@ pub fn gains(p: &Problem, graph: &Graph, x: &[Pose], on: &[bool], opts: &Options
         for &k in &g.members {
             let c: &Candidate = &graph.candidates[k];
             let e = pair_errors(&world[c.a], &world[c.b], c.pair);
-            let d2 = e.mahalanobis2(&world[c.a], &na, &world[c.b], &nb, c.kind());
-            out[k] = 0.5 * (tau(opts, c.kind()) - d2) + opts.prior_log_odds;
+            out[k] = gain_of(p, &e, &world[c.a], &na, &world[c.b], &nb, c.kind(), opts);
         }
     }
     out
@@ -429,8 +470,7 @@ pub(super) fn enter_part(
                 (wj, &others[j], &wk, &nk)
             };
             let e = pair_errors(wa, wb, cand.pair);
-            let d2 = e.mahalanobis2(wa, na, wb, nb, cand.kind());
-            let gain = 0.5 * (tau(opts, cand.kind()) - d2) + opts.prior_log_odds;
+            let gain = gain_of(p, &e, wa, na, wb, nb, cand.kind(), opts);
             if gain > 0.0 && best.is_none_or(|b| gain > b.1) {
                 best = Some((c, gain));
             }

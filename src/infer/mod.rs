@@ -59,6 +59,11 @@ pub struct Options {
     pub tau_colinear: f64,
     /// log p(s=1)/p(s=0) of a candidate.
     pub prior_log_odds: f64,
+    /// Weigh a candidate's offset as a likelihood ratio against offsets spread over the
+    /// scene, and its angle by the χ² quantile `tau_angle` (2 dof), instead of both by the
+    /// paper's τ (`cem::gain_of`); not in the paper, so the paper's AG is this set to false.
+    pub offset_spread: bool,
+    pub tau_angle: f64,
     /// Standard deviation of a chosen relation's sample residual in the M-step, mm.
     pub sigma_rel: f64,
     pub max_cem_iterations: usize,
@@ -85,6 +90,9 @@ impl Default for Options {
             tau_coplanar: 16.27,
             tau_colinear: 18.47,
             prior_log_odds: 0.0,
+            offset_spread: true,
+            // χ² quantile at 1 − 1e-3 for 2 dof.
+            tau_angle: 13.82,
             sigma_rel: 0.01,
             max_cem_iterations: 30,
             max_sqp_iterations: 30,

@@ -19,7 +19,7 @@
 //! them, and counting each would make every hypothesis that joins a crowded class look
 //! likelier than the observations allow.
 
-use super::cem::{chosen, enter_part, posterior_of, relieve, tau, CemOutcome};
+use super::cem::{chosen, enter_part, gain_of, posterior_of, relieve, CemOutcome};
 use super::classify::Prior;
 use super::mstep::m_step;
 use super::problem::Problem;
@@ -67,8 +67,7 @@ pub(super) fn revise(
             (&wj, &nj, &wk, &nk)
         };
         let e = pair_errors(wa, wb, cand.pair);
-        let gain = 0.5 * (tau(opts, cand.kind()) - e.mahalanobis2(wa, na, wb, nb, cand.kind()))
-            + opts.prior_log_odds;
+        let gain = gain_of(p, &e, wa, na, wb, nb, cand.kind(), opts);
         if gain > 0.0 {
             near.push((c, gain));
         }
