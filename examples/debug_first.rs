@@ -3,8 +3,8 @@
 use teachcell::catalog::parse_catalog;
 use teachcell::eval::{noise::observe, paper::truth_relations, tasks::paper_tasks};
 use teachcell::graph::CompatCache;
-use teachcell::infer::cem::{gains, observation_noise};
 use teachcell::infer::classify::{classify, Prior};
+use teachcell::infer::gain::{gains, observation_noise};
 use teachcell::infer::{Options, Problem};
 fn main() {
     let args: Vec<String> = std::env::args().collect();

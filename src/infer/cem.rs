@@ -1,23 +1,20 @@
 //! Classification EM over the assembly graph (§III): alternate the classification step
 //! (which relations hold, given the poses) and the M-step (the poses, given the relations)
-//! until the classification stops changing.
-//!
-//! A candidate's gain is ½(τ − d²) + log-odds of its prior, where d² is its squared
-//! normalised error (angle and offset against the deviation predicted from the two parts'
-//! current pose uncertainty) and τ the χ² quantile of its degrees of freedom: this is
-//! log N(e; 0, σ_k) − log θ_k with θ_k placed at that quantile. The pose uncertainty is the
-//! observation's, shrunk by the relations currently chosen — except those of the same part
-//! pair, so a relation is never judged by the certainty it lent itself.
+//! until the classification stops changing. What each candidate is worth to the
+//! classification is `gain`'s.
 
 use super::classify::{classify, Prior};
+use super::gain::{
+    gain_of, gains, information, observation_noise, posterior_sum, relation_information, tau,
+    CovFactor, Posterior,
+};
 use super::mstep::m_step;
 use super::problem::Problem;
 use super::Options;
 use crate::geometry::{Pose, RelationKind, Row};
-use crate::graph::errors::{pair_errors, PairErrors, PartNoise, WorldFeatures};
+use crate::graph::errors::{pair_errors, PartNoise, WorldFeatures};
 use crate::graph::{Candidate, CompatCache, Graph};
 use nalgebra::Matrix6;
-use std::collections::HashMap;
 
 /// The state of CEM: candidates, current poses and classification, the relations the
 /// repair has banned, and those a hypothesis holds on (`solids`).
@@ -35,196 +32,6 @@ pub struct CemOutcome {
     /// Each part's pose covariance given the chosen relations (`posterior_of`), kept
     /// while neither its relations nor the poses they involve change.
     pub noise: Vec<Option<Posterior>>,
-}
-
-/// A part's posterior information (observation and chosen relations, summed in candidate
-/// order up to candidate `last`) and the covariance it gives.
-#[derive(Debug, Clone, Copy)]
-pub struct Posterior {
-    info: Matrix6<f64>,
-    last: Option<usize>,
-    pub noise: PartNoise,
-}
-
-pub fn observation_noise(p: &Problem) -> Vec<PartNoise> {
-    (0..p.n())
-        .map(|i| {
-            if p.var[i].is_some() {
-                PartNoise::observed(p.sigma_t[i], p.sigma_r[i].to_degrees())
-            } else {
-                PartNoise::fixed()
-            }
-        })
-        .collect()
-}
-
-pub fn tau(opts: &Options, kind: RelationKind) -> f64 {
-    match kind {
-        RelationKind::Coplanar => opts.tau_coplanar,
-        RelationKind::Colinear => opts.tau_colinear,
-    }
-}
-
-/// A candidate's gain: the log-odds of its holding against not, from its angle and
-/// offset errors `e` against their predicted variances.
-///
-/// The paper's test (`Options::offset_spread` off) takes a relation whose normalised
-/// error is within a χ² quantile τ. Normalised, a 5 mm offset at 4 mm noise is as
-/// plausible as 1 mm at 1 mm, and a cube standing freely 13 mm from the plate's nearest
-/// hole is snapped onto it at N4; while the same threshold, at a part that its relations
-/// already hold to 0.1 mm, takes nothing from how sharp the coincidence is. Ours weighs the
-/// offset as a likelihood ratio: on, Gaussian at its predicted variance; off, spread
-/// evenly over the scene (`Problem::spread_mm` per dimension of the offset). The angle
-/// keeps the paper's test: assembled parts stand square to each other, so a parallel pair
-/// of features says little either way and no density for unrelated angles would be more
-/// than a guess.
-#[allow(clippy::too_many_arguments)]
-pub(super) fn gain_of(
-    p: &Problem,
-    e: &PairErrors,
-    wa: &WorldFeatures,
-    na: &PartNoise,
-    wb: &WorldFeatures,
-    nb: &PartNoise,
-    kind: RelationKind,
-    opts: &Options,
-) -> f64 {
-    let (va, vo) = e.variances(wa, na, wb, nb, kind);
-    let (a2, o2) = (e.angle.powi(2) / va, e.offset.powi(2) / vo);
-    let log_odds = if opts.offset_spread {
-        // A plane's offset is a distance along its normal, an axis's a point in the plane
-        // across it.
-        let dof = match kind {
-            RelationKind::Coplanar => 1.0,
-            RelationKind::Colinear => 2.0,
-        };
-        0.5 * (opts.tau_angle - a2)
-            + dof * (p.spread_mm.ln() - 0.5 * (std::f64::consts::TAU * vo).ln())
-            - 0.5 * o2
-    } else {
-        0.5 * (tau(opts, kind) - a2 - o2)
-    };
-    log_odds + opts.prior_log_odds
-}
-
-pub(super) fn information(p: &Problem, i: usize) -> Matrix6<f64> {
-    let (t, r) = (p.sigma_t[i].powi(-2), p.sigma_r[i].powi(-2));
-    Matrix6::from_diagonal(&nalgebra::Vector6::new(t, t, t, r, r, r))
-}
-
-/// Information a relation's rows give one of its parts (side a when `for_a`), the other
-/// part's pose uncertainty `cov_other` passed through as noise on the rows: a part fixed
-/// to an uncertain neighbour is no more certain than the neighbour.
-fn relation_information(
-    rows: &[Row],
-    for_a: bool,
-    other: &CovFactor,
-    sigma_rel: f64,
-) -> Matrix6<f64> {
-    // Jᵀ(σ²I + J_o Σ J_oᵀ)⁻¹J by Woodbury with Σ = L Lᵀ, so that only 6 × 6 matrices are
-    // formed however many rows the relation has.
-    let s2 = sigma_rel * sigma_rel;
-    let (mut ata, mut atu, mut utu) = (Matrix6::zeros(), Matrix6::zeros(), Matrix6::zeros());
-    let other_exact = other.0.is_none();
-    let l = other.0.unwrap_or_else(Matrix6::zeros);
-    for r in rows {
-        let (own, other) = if for_a {
-            (&r.ja, &r.jb)
-        } else {
-            (&r.jb, &r.ja)
-        };
-        let a = own.transpose();
-        ata += a * own;
-        if !other_exact {
-            let u = l.transpose() * other.transpose();
-            atu += a * u.transpose();
-            utu += u * u.transpose();
-        }
-    }
-    if other_exact {
-        return ata / s2;
-    }
-    match (utu + Matrix6::identity() * s2).try_inverse() {
-        Some(mid) => (ata - atu * mid * atu.transpose()) / s2,
-        None => Matrix6::zeros(),
-    }
-}
-
-/// A square-root factor L of a part's pose covariance (Σ = L Lᵀ); None for an exact pose.
-#[derive(Debug, Clone, Copy)]
-pub struct CovFactor(Option<Matrix6<f64>>);
-
-impl CovFactor {
-    pub fn of(cov: &Matrix6<f64>) -> Self {
-        if cov.iter().all(|v| *v == 0.0) {
-            return CovFactor(None);
-        }
-        let eig = cov.symmetric_eigen();
-        let mut l = eig.eigenvectors;
-        for (c, lambda) in eig.eigenvalues.iter().enumerate() {
-            l.column_mut(c).scale_mut(lambda.max(0.0).sqrt());
-        }
-        CovFactor(Some(l))
-    }
-}
-
-/// Gains of every candidate at poses x given the chosen set `on`.
-pub fn gains(p: &Problem, graph: &Graph, x: &[Pose], on: &[bool], opts: &Options) -> Vec<f64> {
-    let first = posterior(p, graph, x, on, opts);
-    let factors: Vec<CovFactor> = first.iter().map(|n| CovFactor::of(&n.cov)).collect();
-    let mut total: Vec<Matrix6<f64>> = (0..p.n()).map(|i| information(p, i)).collect();
-    let mut by_group: HashMap<(usize, usize), Matrix6<f64>> = HashMap::new();
-    let mut rows: Vec<Row> = Vec::new();
-    for (k, c) in graph.candidates.iter().enumerate() {
-        if !on[k] {
-            continue;
-        }
-        rows.clear();
-        p.relation_rows(c, x, &mut rows);
-        let ia = relation_information(&rows, true, &factors[c.b], opts.sigma_rel);
-        let ib = relation_information(&rows, false, &factors[c.a], opts.sigma_rel);
-        let g = graph.group_of[k];
-        total[c.a] += ia;
-        total[c.b] += ib;
-        *by_group.entry((c.a, g)).or_insert_with(Matrix6::zeros) += ia;
-        *by_group.entry((c.b, g)).or_insert_with(Matrix6::zeros) += ib;
-    }
-    let cov_of = |info: &Matrix6<f64>| info.try_inverse().unwrap_or_else(Matrix6::zeros);
-    let base: Vec<PartNoise> = (0..p.n())
-        .map(|i| {
-            if p.var[i].is_some() {
-                PartNoise {
-                    cov: cov_of(&total[i]),
-                }
-            } else {
-                PartNoise::fixed()
-            }
-        })
-        .collect();
-    let noise_without = |i: usize, g: usize| -> PartNoise {
-        if p.var[i].is_none() {
-            return PartNoise::fixed();
-        }
-        match by_group.get(&(i, g)) {
-            Some(own) => PartNoise {
-                cov: cov_of(&(total[i] - own)),
-            },
-            None => base[i],
-        }
-    };
-    let world: Vec<WorldFeatures> = (0..p.n())
-        .map(|i| WorldFeatures::new(p.type_of(i), &x[i]))
-        .collect();
-    let mut out = vec![0.0; graph.candidates.len()];
-    for (gi, g) in graph.groups.iter().enumerate() {
-        let (na, nb) = (noise_without(g.a, gi), noise_without(g.b, gi));
-        for &k in &g.members {
-            let c: &Candidate = &graph.candidates[k];
-            let e = pair_errors(&world[c.a], &world[c.b], c.pair);
-            out[k] = gain_of(p, &e, &world[c.a], &na, &world[c.b], &nb, c.kind(), opts);
-        }
-    }
-    out
 }
 
 pub fn run(p: &Problem, opts: &Options, prior: Prior, cache: &mut CompatCache) -> CemOutcome {
@@ -508,99 +315,6 @@ pub(super) fn enter_part(
             info += relation_information(&rows, r.a == k, &factors[other], opts.sigma_rel);
         }
     }
-}
-
-/// Part `j`'s pose covariance given the chosen relations: `posterior` for one part, from
-/// the relations touching it, summed in the same order.
-pub(super) fn posterior_of(
-    p: &Problem,
-    graph: &Graph,
-    x: &[Pose],
-    on: &[bool],
-    opts: &Options,
-    j: usize,
-    rows: &mut Vec<Row>,
-) -> PartNoise {
-    posterior_sum(p, graph, x, on, opts, j, rows).noise
-}
-
-fn posterior_sum(
-    p: &Problem,
-    graph: &Graph,
-    x: &[Pose],
-    on: &[bool],
-    opts: &Options,
-    j: usize,
-    rows: &mut Vec<Row>,
-) -> Posterior {
-    if p.var[j].is_none() {
-        return Posterior {
-            info: Matrix6::zeros(),
-            last: None,
-            noise: PartNoise::fixed(),
-        };
-    }
-    let w = 1.0 / opts.sigma_rel.powi(2);
-    let mut total = information(p, j);
-    let mut last = None;
-    for &k in graph.of_part(j) {
-        if !on[k] {
-            continue;
-        }
-        let c = &graph.candidates[k];
-        rows.clear();
-        p.relation_rows(c, x, rows);
-        for r in rows.iter() {
-            if c.a == j {
-                total += w * r.ja.transpose() * r.ja;
-            } else {
-                total += w * r.jb.transpose() * r.jb;
-            }
-        }
-        last = Some(k);
-    }
-    Posterior {
-        info: total,
-        last,
-        noise: PartNoise {
-            cov: total.try_inverse().unwrap_or_else(Matrix6::zeros),
-        },
-    }
-}
-
-/// Every part's pose covariance given the chosen relations (observation information plus
-/// each chosen relation's, the other part taken as exact).
-fn posterior(
-    p: &Problem,
-    graph: &Graph,
-    x: &[Pose],
-    on: &[bool],
-    opts: &Options,
-) -> Vec<PartNoise> {
-    let w = 1.0 / opts.sigma_rel.powi(2);
-    let mut total: Vec<Matrix6<f64>> = (0..p.n()).map(|i| information(p, i)).collect();
-    let mut rows: Vec<Row> = Vec::new();
-    for (k, c) in graph.candidates.iter().enumerate() {
-        if on[k] {
-            rows.clear();
-            p.relation_rows(c, x, &mut rows);
-            for r in &rows {
-                total[c.a] += w * r.ja.transpose() * r.ja;
-                total[c.b] += w * r.jb.transpose() * r.jb;
-            }
-        }
-    }
-    (0..p.n())
-        .map(|i| {
-            if p.var[i].is_some() {
-                PartNoise {
-                    cov: total[i].try_inverse().unwrap_or_else(Matrix6::zeros),
-                }
-            } else {
-                PartNoise::fixed()
-            }
-        })
-        .collect()
 }
 
 /// One CEM round: classification, then (if it changed anything) the M-step and the

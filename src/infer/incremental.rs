@@ -3,7 +3,8 @@
 //! parts already there, and CEM rounds (free to revise earlier relations) settle the whole —
 //! so the current relations are known after every part. The refinement runs on demand.
 
-use super::cem::{admit, observation_noise, settle, CemOutcome};
+use super::cem::{admit, settle, CemOutcome};
+use super::gain::observation_noise;
 use super::{Options, Outcome, Prior, Problem};
 use crate::catalog::Catalog;
 use crate::graph::{BuildContext, Candidate, CompatCache};

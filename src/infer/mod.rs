@@ -8,6 +8,7 @@ pub mod cem;
 mod classes;
 #[doc(hidden)]
 pub mod classify;
+pub mod gain;
 mod incremental;
 mod mstep;
 mod problem;
@@ -61,7 +62,7 @@ pub struct Options {
     pub prior_log_odds: f64,
     /// Weigh a candidate's offset as a likelihood ratio against offsets spread over the
     /// scene, and its angle by the χ² quantile `tau_angle` (2 dof), instead of both by the
-    /// paper's τ (`cem::gain_of`); not in the paper, so the paper's AG is this set to false.
+    /// paper's τ (`gain::gain_of`); not in the paper, so the paper's AG is this set to false.
     pub offset_spread: bool,
     pub tau_angle: f64,
     /// Standard deviation of a chosen relation's sample residual in the M-step, mm.

@@ -23,7 +23,7 @@ pub struct Problem<'a> {
     pub sigma_r: Vec<f64>,
     /// The scale over which the offsets between unrelated features spread, mm: the
     /// largest dimension of any part in the catalogue — the base, where there is one, which
-    /// bounds the scene (`cem::gain_of`).
+    /// bounds the scene (`gain::gain_of`).
     pub spread_mm: f64,
 }
 

@@ -4,7 +4,7 @@
 //! its pose is fitted to them, and nothing decided is ever revised. The same refinement as
 //! AG's closes it; where RDV's relations cannot hold together it does not converge.
 
-use super::cem::tau;
+use super::gain::tau;
 use super::mstep::m_step;
 use super::problem::Problem;
 use super::Options;

@@ -19,8 +19,9 @@
 //! them, and counting each would make every hypothesis that joins a crowded class look
 //! likelier than the observations allow.
 
-use super::cem::{chosen, enter_part, gain_of, posterior_of, relieve, CemOutcome};
+use super::cem::{chosen, enter_part, relieve, CemOutcome};
 use super::classify::Prior;
+use super::gain::{gain_of, posterior_of};
 use super::mstep::m_step;
 use super::problem::Problem;
 use super::Options;
