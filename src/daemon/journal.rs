@@ -256,17 +256,15 @@ mod tests {
         }
     }
 
-    fn tmp(name: &str) -> PathBuf {
-        let d =
-            std::env::temp_dir().join(format!("teachcell-journal-{}-{name}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&d);
-        std::fs::create_dir_all(&d).unwrap();
-        d.join("journal.jsonl")
+    fn tmp(name: &str) -> (crate::daemon::Scratch, PathBuf) {
+        let d = crate::daemon::Scratch::new("teachcell-journal", name);
+        let p = d.join("journal.jsonl");
+        (d, p)
     }
 
     #[test]
     fn replays_what_was_appended() {
-        let p = tmp("replay");
+        let (_dir, p) = tmp("replay");
         {
             let (mut j, e) = Journal::open(&p).unwrap();
             assert!(e.is_empty());
@@ -279,7 +277,7 @@ mod tests {
 
     #[test]
     fn a_torn_tail_at_every_cut_is_dropped_and_nothing_else() {
-        let p = tmp("torn");
+        let (_dir, p) = tmp("torn");
         {
             let (mut j, _) = Journal::open(&p).unwrap();
             j.append(&Entry::Start { demo: "d1".into() }).unwrap();
@@ -303,7 +301,7 @@ mod tests {
 
     #[test]
     fn damage_in_the_middle_is_an_error_naming_the_line() {
-        let p = tmp("corrupt");
+        let (_dir, p) = tmp("corrupt");
         std::fs::write(
             &p,
             "{\"ev\":\"start\",\"demo\":\"d\"}\ngarbage\n{\"ev\":\"finish\"}\n",
@@ -315,7 +313,7 @@ mod tests {
 
     #[test]
     fn rotation_archives_and_starts_empty() {
-        let p = tmp("rotate");
+        let (_dir, p) = tmp("rotate");
         let (mut j, _) = Journal::open(&p).unwrap();
         j.append(&Entry::Finish).unwrap();
         let arch = p.parent().unwrap().join("demos/d1.jsonl");

@@ -512,11 +512,8 @@ mod tests {
         }
     }
 
-    fn tmp(name: &str) -> PathBuf {
-        let d =
-            std::env::temp_dir().join(format!("teachcell-station-{}-{name}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&d);
-        d
+    fn tmp(name: &str) -> crate::daemon::Scratch {
+        crate::daemon::Scratch::new("teachcell-station", name)
     }
 
     #[test]
