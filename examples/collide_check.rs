@@ -1,10 +1,12 @@
 //! Development aid: do AG's wrong answers show as solids sinking into each other at its
 //! final poses? For every trial of `eval paper`, F and the pairs of parts (not joined by a
 //! reported colinear relation) whose catalogue solids overlap by more than 0.5 mm.
-//! Usage: collide_check [LEVEL] (0..3; all when omitted).
+//! Usage: collide_check [LEVEL] (0..3; all when omitted); KIT2=1 for the second kit.
 use teachcell::catalog::parse_catalog;
 use teachcell::eval::metrics::score;
-use teachcell::eval::{noise::observe, noise::LEVELS, paper::truth_relations, tasks::paper_tasks};
+use teachcell::eval::{
+    noise::observe, noise::LEVELS, paper::truth_relations, tasks::kit2_tasks, tasks::paper_tasks,
+};
 use teachcell::geometry::Pose;
 use teachcell::graph::{Candidate, CompatCache};
 use teachcell::infer::{refine, run, spanning, Method, Options, Prior, Problem};
@@ -18,12 +20,20 @@ fn sinking(p: &Problem, x: &[Pose], rels: &[Candidate]) -> Vec<(usize, usize, f6
 
 fn main() {
     let lv: Option<usize> = std::env::args().nth(1).map(|s| s.parse().unwrap());
-    let cat = parse_catalog(
-        &std::fs::read_to_string("config/parts.toml").unwrap(),
-        "parts",
-    )
-    .unwrap();
-    let tasks = paper_tasks(&cat).unwrap();
+    // KIT2=1: the second kit's catalogue and tasks (`eval kit2`) instead.
+    let kit2 = std::env::var("KIT2").is_ok();
+    let file = if kit2 {
+        "tests/data/kit2.toml"
+    } else {
+        "config/parts.toml"
+    };
+    let cat = parse_catalog(&std::fs::read_to_string(file).unwrap(), file).unwrap();
+    let tasks = if kit2 {
+        kit2_tasks(&cat).unwrap()
+    } else {
+        paper_tasks(&cat).unwrap()
+    };
+    let ntrials = 5.0 * tasks.len() as f64;
     let mut cache = CompatCache::new();
     let (mut bad_hit, mut bad, mut good_hit, mut good) = (0, 0, 0, 0);
     let mut fsum = [0.0f64; 4];
@@ -61,8 +71,8 @@ fn main() {
                     .iter()
                     .map(|(a, b, d)| format!("{}-{} {:.1}", s.parts[*a].id, s.parts[*b].id, d))
                     .collect();
-                fsum[li] += sc.f / 40.0;
-                etsum[li] += sc.err_trans / 40.0;
+                fsum[li] += sc.f / ntrials;
+                etsum[li] += sc.err_trans / ntrials;
                 if sc.f < 0.999 {
                     bad += 1;
                     bad_hit += usize::from(!sink.is_empty());

@@ -7,12 +7,19 @@ fn main() {
     let ti: usize = args[1].parse().unwrap();
     let lvl: f64 = args[2].parse().unwrap();
     let seed: u64 = args[3].parse().unwrap();
-    let cat = parse_catalog(
-        &std::fs::read_to_string("config/parts.toml").unwrap(),
-        "parts",
-    )
-    .unwrap();
-    let tasks = paper_tasks(&cat).unwrap();
+    // KIT2=1: the second kit's catalogue and tasks (`eval kit2`) instead.
+    let kit2 = std::env::var("KIT2").is_ok();
+    let file = if kit2 {
+        "tests/data/kit2.toml"
+    } else {
+        "config/parts.toml"
+    };
+    let cat = parse_catalog(&std::fs::read_to_string(file).unwrap(), file).unwrap();
+    let tasks = if kit2 {
+        teachcell::eval::tasks::kit2_tasks(&cat).unwrap()
+    } else {
+        paper_tasks(&cat).unwrap()
+    };
     let s = observe(&tasks[ti].scene, lvl, lvl, seed);
     let p = Problem::new(&cat, &s);
     let truth = truth_relations(&p, &s);
@@ -43,6 +50,8 @@ fn main() {
         for c in &truth {
             if !o.relations.contains(c) {
                 println!("  MISSED {}", name(c));
+            } else if std::env::var("ALL").is_ok() {
+                println!("  found  {}", name(c));
             }
         }
         for c in &o.relations {

@@ -260,9 +260,10 @@ pub fn unsupported(p: &Problem, x: &[Pose], rels: &[Candidate]) -> Vec<usize> {
 
 /// AG's refinement of a CEM state, with `separate` where the answer has faults it can
 /// mend. The CEM answer is judged first, at its own poses: where it has faults the search
-/// runs from it, and the root is refined only when no hypothesis beats it — a refinement
-/// costs as much as several hypotheses. A CEM answer without faults is refined and judged
-/// again, and searched from if the refinement shows one.
+/// runs from it, and the root is refined once, at the end: as the answer when no
+/// hypothesis beats it, or to be compared with the one that does (a refinement costs as
+/// much as several hypotheses). A CEM answer without faults is refined and judged again,
+/// and searched from if the refinement shows one.
 pub(super) fn finish_separated(
     p: &Problem,
     cem: &CemOutcome,
@@ -279,10 +280,20 @@ pub(super) fn finish_separated(
             state: Some(cem.clone()),
             ..early
         };
-        if let Some(kept) = separate(p, &root, prior, opts) {
-            return kept.out.expect("separate keeps a refined answer");
-        }
-        return finish_ag(p, cem, opts);
+        let Some(kept) = separate(p, &root, prior, opts) else {
+            return finish_ag(p, cem, opts);
+        };
+        // The faults may have been CEM's alone, gone once its answer is refined: then, as
+        // when the refined answer beats the one found, the root is kept.
+        let out = finish_ag(p, cem, opts);
+        let (poses, relations) = (out.poses.clone(), out.relations.clone());
+        let refined = Answer::judged(p, None, poses, &relations, Some(out), opts);
+        let best = if kept.depth < refined.depth - BETTER_MM {
+            kept
+        } else {
+            refined
+        };
+        return best.out.expect("refined");
     }
     let out = finish_ag(p, cem, opts);
     let (poses, relations) = (out.poses.clone(), out.relations.clone());
