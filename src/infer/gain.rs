@@ -4,8 +4,8 @@
 //! A candidate's gain is the log-odds of its holding against not, plus its prior's. The
 //! paper's is ½(τ − d²), d² the squared normalised error (angle and offset against the
 //! deviation predicted from the two parts' current pose uncertainty) and τ the χ² quantile
-//! of its degrees of freedom; ours keeps that test for the angle and weighs the offset as a
-//! likelihood ratio (`gain_of`). The pose uncertainty is the observation's, shrunk by the
+//! of its degrees of freedom; ours keeps that test as the gate and weighs a relation that
+//! passes it by a likelihood ratio for its offset (`gain_of`). The pose uncertainty is the observation's, shrunk by the
 //! relations currently chosen — except those of the same part pair, so a relation is never
 //! judged by the certainty it lent itself.
 
@@ -49,15 +49,16 @@ pub fn tau(opts: &Options, kind: RelationKind) -> f64 {
 /// offset errors `e` against their predicted variances.
 ///
 /// The paper's test (`Options::offset_spread` off) takes a relation whose normalised
-/// error is within a χ² quantile τ. Normalised, a 5 mm offset at 4 mm noise is as
-/// plausible as 1 mm at 1 mm, and a cube standing freely 13 mm from the plate's nearest
-/// hole is snapped onto it at N4; while the same threshold, at a part that its relations
-/// already hold to 0.1 mm, takes nothing from how sharp the coincidence is. Ours weighs the
-/// offset as a likelihood ratio: on, Gaussian at its predicted variance; off, spread
-/// evenly over the scene (`Problem::spread_mm` per dimension of the offset). The angle
-/// keeps the paper's test: assembled parts stand square to each other, so a parallel pair
-/// of features says little either way and no density for unrelated angles would be more
-/// than a guess.
+/// error is within a χ² quantile τ, and its gain is how far within. Normalised, a 5 mm
+/// offset at 4 mm noise weighs as much as 1 mm at 1 mm; and at a part its relations already
+/// hold to 0.1 mm, the test takes nothing from how sharp a coincidence is. Ours keeps the
+/// paper's test as the gate — a relation the observations reject at 1 − 10⁻³ is not taken
+/// — and weighs a relation that passes it by a likelihood ratio for its offset: on,
+/// Gaussian at its predicted variance; off, spread evenly over the scene
+/// (`Problem::spread_mm` per dimension of the offset). The angle keeps the paper's form,
+/// ½(τ_a − a²/v_a): assembled parts stand square to each other, so a parallel pair of
+/// features says little either way and no density for unrelated angles would be more than
+/// a guess.
 #[allow(clippy::too_many_arguments)]
 pub(super) fn gain_of(
     p: &Problem,
@@ -78,9 +79,15 @@ pub(super) fn gain_of(
             RelationKind::Coplanar => 1.0,
             RelationKind::Colinear => 2.0,
         };
-        0.5 * (opts.tau_angle - a2)
+        let paper = 0.5 * (tau(opts, kind) - a2 - o2);
+        let likelihood = 0.5 * (opts.tau_angle - a2)
             + dof * (p.spread_mm.ln() - 0.5 * (std::f64::consts::TAU * vo).ln())
-            - 0.5 * o2
+            - 0.5 * o2;
+        if paper > 0.0 {
+            likelihood
+        } else {
+            paper.min(likelihood)
+        }
     } else {
         0.5 * (tau(opts, kind) - a2 - o2)
     };

@@ -60,9 +60,10 @@ pub struct Options {
     pub tau_colinear: f64,
     /// log p(s=1)/p(s=0) of a candidate.
     pub prior_log_odds: f64,
-    /// Weigh a candidate's offset as a likelihood ratio against offsets spread over the
-    /// scene, and its angle by the χ² quantile `tau_angle` (2 dof), instead of both by the
-    /// paper's τ (`gain::gain_of`); not in the paper, so the paper's AG is this set to false.
+    /// Weigh a candidate that passes the paper's τ test by a likelihood ratio for its
+    /// offset against offsets spread over the scene, its angle by the χ² quantile
+    /// `tau_angle` (2 dof), instead of by how far within τ it is (`gain::gain_of`); not in
+    /// the paper, so the paper's AG is this set to false.
     pub offset_spread: bool,
     pub tau_angle: f64,
     /// Standard deviation of a chosen relation's sample residual in the M-step, mm.
