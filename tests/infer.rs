@@ -298,7 +298,12 @@ fn a_cube_between_two_holes_is_not_snapped_onto_one() {
         let s = observe(&task.scene, 3.0, 3.0, seed);
         let p = Problem::new(&cat, &s);
         let truth = truth_relations(&p, &s);
-        let o = run(&p, Method::Ag(Prior::ExactPair), &Options::default(), &mut cache);
+        let o = run(
+            &p,
+            Method::Ag(Prior::ExactPair),
+            &Options::default(),
+            &mut cache,
+        );
         assert!(o.converged);
         assert_eq!(f_measure(&o.relations, &truth).0, 1.0, "seed {seed}");
     }
