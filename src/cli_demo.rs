@@ -341,7 +341,7 @@ fn log(dir: &Path, name: &str) -> anyhow::Result<Stdio> {
     Ok(std::fs::File::create(dir.join(format!("{name}.log")))?.into())
 }
 
-pub fn demo(scenario: Option<&Path>) -> anyhow::Result<()> {
+pub fn demo(scenario: Option<&Path>, keep: bool) -> anyhow::Result<()> {
     let station = Station::start(scenario, "demo")?;
     println!(
         "teachcell demo: state and logs in {}",
@@ -381,8 +381,13 @@ pub fn demo(scenario: Option<&Path>) -> anyhow::Result<()> {
         println!("    {l}");
     }
     let dir = station.dir.clone();
-    station.stop(v.all_ok);
+    station.stop(v.all_ok && !keep);
     if v.all_ok {
+        if keep {
+            println!("  the demo's directory is kept: {}", dir.display());
+        } else {
+            println!("  (the demo's directory, module included, is removed; --keep keeps it)");
+        }
         println!("teachcell demo: every part placed within tolerance");
         Ok(())
     } else {

@@ -77,6 +77,10 @@ enum Command {
         /// Another camsim scenario to replay (docs/camsim.md).
         #[arg(long)]
         scenario: Option<PathBuf>,
+        /// Keep the demo's directory (RAPID module, journal, logs) after a run that went
+        /// well too; it is always kept after one that did not.
+        #[arg(long)]
+        keep: bool,
     },
     /// The demo's station run for many demonstrations back to back against one daemon,
     /// checking that its resident memory and open descriptors do not grow.
@@ -313,7 +317,7 @@ fn main() -> ExitCode {
 fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Run { config } => run_daemon(&config),
-        Command::Demo { scenario } => cli_demo::demo(scenario.as_deref()),
+        Command::Demo { scenario, keep } => cli_demo::demo(scenario.as_deref(), keep),
         Command::Soak {
             demos,
             scenario,
