@@ -59,3 +59,29 @@ fn t8_double_deck() {
 fn t9_workshop() {
     run("t9_workshop");
 }
+
+/// `demo --keep` leaves the RAPID module it printed the path of where it said.
+#[test]
+fn demo_keep_leaves_the_rapid_module() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let out = Command::new(env!("CARGO_BIN_EXE_teachcell"))
+        .args(["demo", "--keep", "--scenario"])
+        .arg(root.join("tests/data/scenarios/t2_cube_tower.toml"))
+        .env_remove("NOTIFY_SOCKET")
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{stdout}");
+    let field = |prefix: &str| {
+        stdout
+            .lines()
+            .find_map(|l| l.trim().strip_prefix(prefix).map(str::to_string))
+            .unwrap_or_else(|| panic!("no {prefix:?} in:\n{stdout}"))
+    };
+    let module = std::path::PathBuf::from(field("RAPID module: "));
+    let dir = std::path::PathBuf::from(field("the demo's directory is kept: "));
+    assert!(module.starts_with(&dir), "{stdout}");
+    let text = std::fs::read_to_string(&module).unwrap();
+    assert!(text.contains("MODULE"), "{text}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
