@@ -165,11 +165,11 @@ pub(super) struct Answer {
 }
 
 impl Answer {
-    /// Refines the state (`finish_ag`) and checks the result.
-    pub fn refined(p: &Problem, state: CemOutcome, opts: &Options) -> Answer {
-        let out = finish_ag(p, &state, opts);
+    /// Refines the state (`finish_ag`) and checks the result; the state is not kept.
+    pub fn refined(p: &Problem, state: &CemOutcome, opts: &Options) -> Answer {
+        let out = finish_ag(p, state, opts);
         let (poses, relations) = (out.poses.clone(), out.relations.clone());
-        Answer::judged(p, Some(state), poses, &relations, Some(out), opts)
+        Answer::judged(p, None, poses, &relations, Some(out), opts)
     }
 
     /// Checks the state at its CEM poses with its chosen relations.
@@ -274,41 +274,27 @@ pub(super) fn finish_separated(
         return finish_ag(p, cem, opts);
     }
     let relations = chosen(&cem.graph, &cem.on);
-    let early = Answer::judged(p, None, cem.poses.clone(), &relations, None, opts);
+    let mut early = Answer::judged(p, None, cem.poses.clone(), &relations, None, opts);
+    let mut found = None;
     if early.mendable() {
-        let root = Answer {
-            state: Some(cem.clone()),
-            ..early
-        };
-        let Some(kept) = separate(p, &root, prior, opts) else {
+        early.state = Some(cem.clone());
+        found = separate(p, &early, prior, opts);
+        if found.is_none() {
             return finish_ag(p, cem, opts);
-        };
-        // The faults may have been CEM's alone, gone once its answer is refined: then, as
-        // when the refined answer beats the one found, the root is kept.
-        let out = finish_ag(p, cem, opts);
-        let (poses, relations) = (out.poses.clone(), out.relations.clone());
-        let refined = Answer::judged(p, None, poses, &relations, Some(out), opts);
-        let best = if kept.depth < refined.depth - BETTER_MM {
-            kept
-        } else {
-            refined
-        };
-        return best.out.expect("refined");
+        }
     }
-    let out = finish_ag(p, cem, opts);
-    let (poses, relations) = (out.poses.clone(), out.relations.clone());
-    let root = Answer::judged(p, None, poses, &relations, Some(out), opts);
-    if !root.mendable() {
-        return root.out.expect("refined");
+    let mut root = Answer::refined(p, cem, opts);
+    if found.is_none() && root.mendable() {
+        root.state = Some(cem.clone());
+        found = separate(p, &root, prior, opts);
     }
-    let root = Answer {
-        state: Some(cem.clone()),
-        ..root
-    };
-    match separate(p, &root, prior, opts) {
-        Some(kept) => kept.out.expect("separate keeps a refined answer"),
-        None => root.out.expect("refined"),
+    // The faults found at CEM's poses may have been theirs alone, gone once refined: the
+    // answer found replaces the refined root only where it sinks less.
+    match found {
+        Some(kept) if kept.depth < root.depth - BETTER_MM => kept.out,
+        _ => root.out,
     }
+    .expect("refined")
 }
 
 /// The search for an answer whose solids neither sink into each other nor float (module
@@ -374,7 +360,11 @@ pub(super) fn separate(p: &Problem, root: &Answer, prior: Prior, opts: &Options)
         frontier = next;
     }
     let b = best?;
-    let r = Answer::refined(p, b.state.expect("a hypothesis keeps its state"), opts);
+    let r = Answer::refined(
+        p,
+        b.state.as_ref().expect("a hypothesis keeps its state"),
+        opts,
+    );
     let converged = r.out.as_ref().is_some_and(|o| o.converged);
     (converged && r.depth < root.depth - BETTER_MM).then_some(r)
 }
