@@ -309,6 +309,55 @@ fn a_cube_between_two_holes_is_not_snapped_onto_one() {
     }
 }
 
+/// t8 at N2, seed 6101: the second slat's middle hole is taken first, and the slat is then
+/// free only to turn about it. Its end holes' offsets are made by that turn alone, and
+/// were judged against half the turn's variance — the mean over two directions across the
+/// axis, one of them held — so they failed the gate at twice their χ². Judged by the
+/// covariance across the axis, every relation of the deck is found.
+#[test]
+fn a_slat_held_at_its_middle_hole_is_judged_by_its_turn_alone() {
+    let cat = kit();
+    let tasks = paper_tasks(&cat).unwrap();
+    let task = tasks.iter().find(|t| t.name == "t8_double_deck").unwrap();
+    let s = observe(&task.scene, 2.0, 2.0, 6101);
+    let p = Problem::new(&cat, &s);
+    let truth = truth_relations(&p, &s);
+    let mut cache = CompatCache::new();
+    let o = run(
+        &p,
+        Method::Ag(Prior::ExactPair),
+        &Options::default(),
+        &mut cache,
+    );
+    assert!(o.converged);
+    assert_eq!(f_measure(&o.relations, &truth).0, 1.0);
+}
+
+/// The second kit's k2_mixed at N2, seed 3100: a ring lies on a slab 12 mm from one of its
+/// slots. Flat on the slab, the ring's axis is parallel to the slot's whatever the
+/// observations say, so only the offset's 2 dimensions are tested — at 2 dof's quantile,
+/// 13.8, which its 17.9 fails, where the 4 dof of a free pair would allow 18.5.
+#[test]
+fn a_ring_beside_a_slot_is_not_put_on_it() {
+    let cat = kit2();
+    let tasks = kit2_tasks(&cat).unwrap();
+    let task = tasks.iter().find(|t| t.name == "k2_mixed").unwrap();
+    let s = observe(&task.scene, 2.0, 2.0, 3100);
+    let p = Problem::new(&cat, &s);
+    let truth = truth_relations(&p, &s);
+    let mut cache = CompatCache::new();
+    let o = run(
+        &p,
+        Method::Ag(Prior::ExactPair),
+        &Options::default(),
+        &mut cache,
+    );
+    assert!(o.converged);
+    let false_ones: Vec<_> = o.relations.iter().filter(|c| !truth.contains(c)).collect();
+    assert!(false_ones.is_empty(), "{false_ones:?}");
+    assert_eq!(f_measure(&o.relations, &truth).0, 1.0);
+}
+
 fn tmp(name: &str) -> std::path::PathBuf {
     let d = std::env::temp_dir().join(format!("teachcell-test-{}", std::process::id()));
     std::fs::create_dir_all(&d).unwrap();

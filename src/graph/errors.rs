@@ -1,5 +1,5 @@
 //! Intrinsic errors of a candidate relation — the angle between the two features' lines and
-//! the offset between them — and their variances predicted from the parts' pose
+//! the offset between them — and their covariance predicted from the parts' pose
 //! uncertainty. These drive both the candidate gate and the classification step, where the
 //! sample residuals of eq. 11/12 would mix the two (rank-deficient, unit-mixed) quantities.
 
@@ -103,7 +103,64 @@ pub struct PairErrors {
     pub offset: f64,
     mid: Point3<f64>,
     dir: Vector3<f64>,
+    /// The angle and (of two axes) the offset as 2-vectors across `dir`, in the basis
+    /// `across(dir)`: the parts' uncertainty is seldom alike in both directions.
+    angle_vec: [f64; 2],
+    offset_vec: [f64; 2],
 }
+
+/// Two unit vectors across d, making a right-handed frame with it.
+fn across(d: &Vector3<f64>) -> (Vector3<f64>, Vector3<f64>) {
+    let e1 = crate::graph::any_perpendicular(d);
+    let e2 = d.cross(&e1);
+    (e1, e2)
+}
+
+/// Squared Mahalanobis length of v against the symmetric 2 × 2 covariance c, and det c.
+fn mahalanobis_2d(v: &[f64; 2], c: &[[f64; 2]; 2]) -> (f64, f64) {
+    let det = c[0][0] * c[1][1] - c[0][1] * c[1][0];
+    let q = (c[1][1] * v[0] * v[0] - 2.0 * c[0][1] * v[0] * v[1] + c[0][0] * v[1] * v[1]) / det;
+    (q, det)
+}
+
+/// A candidate's errors normalised by their predicted covariance (`PairErrors::normalised`).
+#[derive(Debug, Clone, Copy)]
+pub struct Normalised {
+    /// Squared Mahalanobis length of the angle (2 dof).
+    pub angle2: f64,
+    /// Squared Mahalanobis length of the offset (1 dof for planes, 2 for axes).
+    pub offset2: f64,
+    /// The offset's variance per dimension (for axes the geometric mean of the two
+    /// principal variances), mm²: what normalises its density.
+    pub offset_var: f64,
+    /// How many of the relation's dimensions (angle and offset) the parts' uncertainty
+    /// can move at all: the others are held by relations already chosen, and their errors
+    /// are what that holding leaves (within the slack when it agrees).
+    pub free_dims: usize,
+}
+
+/// Dimensions of a 2 × 2 covariance (slack `s` included) whose variance is above `free`.
+fn free_2d(c: &[[f64; 2]; 2], s: f64, free: f64) -> usize {
+    let (t, det) = (c[0][0] + c[1][1], c[0][0] * c[1][1] - c[0][1] * c[1][0]);
+    let disc = (0.25 * t * t - det).max(0.0).sqrt();
+    [0.5 * t - disc, 0.5 * t + disc]
+        .iter()
+        .filter(|&&l| l - s > free)
+        .count()
+}
+
+/// A dimension is free when the parts' uncertainty moves it by more than these (σ 0.2°
+/// and 0.1 mm): a part held by a relation to 0.01 mm (`Options::sigma_rel`) is well under
+/// both, one known only from a camera well over.
+fn free_limits() -> (f64, f64) {
+    (
+        FREE_ANGLE_RAD * FREE_ANGLE_RAD,
+        FREE_OFFSET_MM * FREE_OFFSET_MM,
+    )
+}
+
+const FREE_ANGLE_RAD: f64 = 0.2 * std::f64::consts::PI / 180.0;
+const FREE_OFFSET_MM: f64 = 0.1;
 
 fn perp_distance(p: &Point3<f64>, f: &WorldFeature) -> f64 {
     let w = p - f.point;
@@ -123,11 +180,35 @@ pub fn pair_errors(wa: &WorldFeatures, wb: &WorldFeatures, pair: FeaturePair) ->
             0.5 * (perp_distance(&fa.centroid, fb) + perp_distance(&fb.centroid, fa))
         }
     };
+    let (e1, e2) = across(&fb.dir);
+    let nb = if fa.dir.dot(&fb.dir) < 0.0 {
+        -fb.dir
+    } else {
+        fb.dir
+    };
+    let v = fa.dir.cross(&nb);
+    let scale = if v.norm() > 1e-15 {
+        angle / v.norm()
+    } else {
+        1.0
+    };
+    let angle_vec = [v.dot(&e1) * scale, v.dot(&e2) * scale];
+    let offset_vec = match pair.kind {
+        RelationKind::Coplanar => [offset, 0.0],
+        RelationKind::Colinear => {
+            let perp = |w: Vector3<f64>, d: &Vector3<f64>| w - d * d.dot(&w);
+            let w = 0.5
+                * (perp(fa.centroid - fb.point, &fb.dir) - perp(fb.centroid - fa.point, &fa.dir));
+            [w.dot(&e1), w.dot(&e2)]
+        }
+    };
     PairErrors {
         angle,
         offset,
         mid: Point3::from((fa.centroid.coords + fb.centroid.coords) * 0.5),
         dir: fb.dir,
+        angle_vec,
+        offset_vec,
     }
 }
 
@@ -200,21 +281,6 @@ fn offset_variance(pose: &Pose, noise: &PartNoise, e: &PairErrors, kind: Relatio
 }
 
 impl PairErrors {
-    /// Predicted variances of (angle, offset) from both parts' uncertainty plus the slack.
-    pub fn variances(
-        &self,
-        wa: &WorldFeatures,
-        na: &PartNoise,
-        wb: &WorldFeatures,
-        nb: &PartNoise,
-        kind: RelationKind,
-    ) -> (f64, f64) {
-        (
-            self.angle_variance(wa, na, wb, nb),
-            self.offset_variance(wa, na, wb, nb, kind),
-        )
-    }
-
     fn angle_variance(
         &self,
         wa: &WorldFeatures,
@@ -240,6 +306,84 @@ impl PairErrors {
             + SLACK_OFFSET_MM.powi(2)
     }
 
+    /// The angle and offset against their predicted covariance across the feature line:
+    /// after a part's relations pin some of its freedoms, what is left may move a feature
+    /// one way only, and an error along that way is judged by that way's variance.
+    pub fn normalised(
+        &self,
+        wa: &WorldFeatures,
+        na: &PartNoise,
+        wb: &WorldFeatures,
+        nb: &PartNoise,
+        kind: RelationKind,
+    ) -> Normalised {
+        let (e1, e2) = across(&self.dir);
+        let sa = SLACK_ANGLE_RAD.powi(2);
+        let so = SLACK_OFFSET_MM.powi(2);
+        let mut ca = [[sa, 0.0], [0.0, sa]];
+        let mut co = [[so, 0.0], [0.0, so]];
+        let mut co_plane = so;
+        for (w, n) in [(wa, na), (wb, nb)] {
+            if exact(n) {
+                continue;
+            }
+            let pose = &w.pose;
+            let l = [
+                pose.rotation.inverse_transform_vector(&e1),
+                pose.rotation.inverse_transform_vector(&e2),
+            ];
+            let s = pose
+                .rotation
+                .inverse_transform_vector(&(self.mid - pose.translation.vector).coords);
+            let row = |d: &Vector3<f64>| {
+                let m = s.cross(&pose.rotation.inverse_transform_vector(d));
+                RowVector6::new(d.x, d.y, d.z, m.x, m.y, m.z)
+            };
+            let rot = |i: usize, j: usize| {
+                let r = n.cov.fixed_view::<3, 3>(3, 3);
+                (l[i].transpose() * r * l[j])[(0, 0)]
+            };
+            for (i, j) in [(0, 0), (0, 1), (1, 1)] {
+                let v = rot(i, j);
+                ca[i][j] += v;
+                if i != j {
+                    ca[j][i] += v;
+                }
+            }
+            match kind {
+                RelationKind::Coplanar => co_plane += quad(&row(&self.dir), &n.cov),
+                RelationKind::Colinear => {
+                    let g = [row(&e1), row(&e2)];
+                    for (i, j) in [(0, 0), (0, 1), (1, 1)] {
+                        let v = (g[i] * n.cov * g[j].transpose())[(0, 0)];
+                        co[i][j] += v;
+                        if i != j {
+                            co[j][i] += v;
+                        }
+                    }
+                }
+            }
+        }
+        let (angle2, _) = mahalanobis_2d(&self.angle_vec, &ca);
+        let (offset2, offset_var, free_offset) = match kind {
+            RelationKind::Coplanar => (
+                self.offset.powi(2) / co_plane,
+                co_plane,
+                usize::from(co_plane - so > free_limits().1),
+            ),
+            RelationKind::Colinear => {
+                let (q, det) = mahalanobis_2d(&self.offset_vec, &co);
+                (q, det.sqrt(), free_2d(&co, so, free_limits().1))
+            }
+        };
+        Normalised {
+            angle2,
+            offset2,
+            offset_var,
+            free_dims: free_2d(&ca, sa, free_limits().0) + free_offset,
+        }
+    }
+
     /// Squared normalised error: angle and offset against their predicted deviations.
     pub fn mahalanobis2(
         &self,
@@ -249,8 +393,8 @@ impl PairErrors {
         nb: &PartNoise,
         kind: RelationKind,
     ) -> f64 {
-        let (va, vo) = self.variances(wa, na, wb, nb, kind);
-        self.angle.powi(2) / va + self.offset.powi(2) / vo
+        let n = self.normalised(wa, na, wb, nb, kind);
+        n.angle2 + n.offset2
     }
 
     pub fn within_gate(
@@ -265,5 +409,107 @@ impl PairErrors {
         // The angle first: most feature pairs of a scene are not even parallel.
         self.angle <= k * self.angle_variance(wa, na, wb, nb).sqrt()
             && self.offset <= k * self.offset_variance(wa, na, wb, nb, pair.kind).sqrt()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::{Isometry3, Matrix6, Translation3, UnitQuaternion, Vector6};
+
+    fn one_axis(pose: Pose, point: Point3<f64>, dir: Vector3<f64>) -> WorldFeatures {
+        let f = WorldFeature {
+            dir,
+            point,
+            centroid: point,
+        };
+        WorldFeatures {
+            pose,
+            planes: Vec::new(),
+            axes: vec![f],
+        }
+    }
+
+    fn pair() -> FeaturePair {
+        FeaturePair {
+            kind: RelationKind::Colinear,
+            fa: 0,
+            fb: 0,
+        }
+    }
+
+    fn noise(diag: [f64; 6]) -> PartNoise {
+        PartNoise {
+            cov: Matrix6::from_diagonal(&Vector6::from_row_slice(&diag)),
+        }
+    }
+
+    /// Axis b stands 3 mm from the fixed axis a along `off`, its part free only along x
+    /// (variance 4 mm²).
+    fn offset2_along(off: Vector3<f64>) -> f64 {
+        let wa = one_axis(Pose::identity(), Point3::origin(), Vector3::z());
+        let pose = Isometry3::from_parts(Translation3::from(off), UnitQuaternion::identity());
+        let wb = one_axis(pose, Point3::from(off), Vector3::z());
+        let e = pair_errors(&wa, &wb, pair());
+        let nb = noise([4.0, 0.0, 0.0, 0.0, 0.0, 0.0]);
+        let n = e.normalised(&wa, &PartNoise::fixed(), &wb, &nb, RelationKind::Colinear);
+        // The part cannot turn, so neither angle dimension is free; of the offset's, x is.
+        assert_eq!(n.free_dims, 1);
+        n.offset2
+    }
+
+    #[test]
+    fn an_offset_is_judged_by_the_variance_of_its_own_direction() {
+        let slack = SLACK_OFFSET_MM.powi(2);
+        // Along the free direction: 9 / 4, where averaging the two directions' variances
+        // gave twice that and rejected true relations of half-pinned parts.
+        let free = offset2_along(Vector3::new(3.0, 0.0, 0.0));
+        assert!((free - 9.0 / (4.0 + slack)).abs() < 1e-9, "{free}");
+        // Along the pinned direction, 3 mm is far outside what the part can be off by.
+        let pinned = offset2_along(Vector3::new(0.0, 3.0, 0.0));
+        assert!((pinned - 9.0 / slack).abs() < 1e-6 * pinned, "{pinned}");
+    }
+
+    #[test]
+    fn an_angle_is_judged_by_the_variance_of_its_own_turn() {
+        let wa = one_axis(Pose::identity(), Point3::origin(), Vector3::z());
+        let tilt = 0.01_f64;
+        for (about, var, want) in [
+            // b's part may turn about x only (σ 0.01 rad): a tilt about x is 1 σ.
+            (Vector3::x_axis(), [0.0, 0.0, 0.0, 1e-4, 0.0, 0.0], 1.0),
+            // The same tilt about y, which the part cannot turn about, is far outside.
+            (Vector3::y_axis(), [0.0, 0.0, 0.0, 1e-4, 0.0, 0.0], 1e4),
+        ] {
+            let r = UnitQuaternion::from_axis_angle(&about, tilt);
+            let pose = Isometry3::from_parts(Translation3::identity(), r);
+            let wb = one_axis(pose, Point3::origin(), r * Vector3::z());
+            let e = pair_errors(&wa, &wb, pair());
+            let n = e.normalised(&wa, &PartNoise::fixed(), &wb, &noise(var), pair().kind);
+            let slack = SLACK_ANGLE_RAD.powi(2);
+            let expect = if want == 1.0 {
+                tilt * tilt / (1e-4 + slack)
+            } else {
+                tilt * tilt / slack
+            };
+            assert!(
+                (n.angle2 - expect).abs() < 1e-3 * expect,
+                "about {about:?}: {} against {expect}",
+                n.angle2
+            );
+        }
+    }
+
+    #[test]
+    fn alike_in_every_direction_the_normalised_offset_is_the_plain_ratio() {
+        let wa = one_axis(Pose::identity(), Point3::origin(), Vector3::z());
+        let off = Vector3::new(1.0, 2.0, 0.0);
+        let pose = Isometry3::from_parts(Translation3::from(off), UnitQuaternion::identity());
+        let wb = one_axis(pose, Point3::from(off), Vector3::z());
+        let e = pair_errors(&wa, &wb, pair());
+        let nb = noise([4.0, 4.0, 4.0, 0.0, 0.0, 0.0]);
+        let n = e.normalised(&wa, &PartNoise::fixed(), &wb, &nb, RelationKind::Colinear);
+        let v = 4.0 + SLACK_OFFSET_MM.powi(2);
+        assert!((n.offset2 - 5.0 / v).abs() < 1e-9, "{}", n.offset2);
+        assert!((n.offset_var - v).abs() < 1e-9, "{}", n.offset_var);
     }
 }

@@ -277,7 +277,7 @@ pub(super) fn enter_part(
                 (wj, &others[j], &wk, &nk)
             };
             let e = pair_errors(wa, wb, cand.pair);
-            let gain = gain_of(p, &e, wa, na, wb, nb, cand.kind(), opts);
+            let gain = gain_of(p, &e, wa, na, wb, nb, cand.kind(), None, opts);
             if gain > 0.0 && best.is_none_or(|b| gain > b.1) {
                 best = Some((c, gain));
             }

@@ -59,6 +59,11 @@ pub fn tau(opts: &Options, kind: RelationKind) -> f64 {
 /// ½(τ_a − a²/v_a): assembled parts stand square to each other, so a parallel pair of
 /// features says little either way and no density for unrelated angles would be more than
 /// a guess.
+///
+/// The gate's quantile is for the dimensions the parts can still move (`held`, the
+/// noise to count them with, when it is not the noise judged with: the classification
+/// judges a candidate without its pair's chosen relations, but what those relations hold
+/// is not free).
 #[allow(clippy::too_many_arguments)]
 pub(super) fn gain_of(
     p: &Problem,
@@ -68,10 +73,15 @@ pub(super) fn gain_of(
     wb: &WorldFeatures,
     nb: &PartNoise,
     kind: RelationKind,
+    held: Option<(&PartNoise, &PartNoise)>,
     opts: &Options,
 ) -> f64 {
-    let (va, vo) = e.variances(wa, na, wb, nb, kind);
-    let (a2, o2) = (e.angle.powi(2) / va, e.offset.powi(2) / vo);
+    let n = e.normalised(wa, na, wb, nb, kind);
+    let (a2, o2, vo) = (n.angle2, n.offset2, n.offset_var);
+    let free_dims = match held {
+        Some((ha, hb)) => e.normalised(wa, ha, wb, hb, kind).free_dims,
+        None => n.free_dims,
+    };
     let log_odds = if opts.offset_spread {
         // A plane's offset is a distance along its normal, an axis's a point in the plane
         // across it.
@@ -79,7 +89,10 @@ pub(super) fn gain_of(
             RelationKind::Coplanar => 1.0,
             RelationKind::Colinear => 2.0,
         };
-        let paper = 0.5 * (tau(opts, kind) - a2 - o2);
+        // The paper's quantile for the dimensions the parts can still move: a pair whose
+        // faces are flush already has its axes parallel, and a test at 4 dof would let
+        // the offset alone stray to 18.5 where 2 dof allow 13.8.
+        let paper = 0.5 * (chi2_999(free_dims) - a2 - o2);
         let likelihood = 0.5 * (opts.tau_angle - a2)
             + dof * (p.spread_mm.ln() - 0.5 * (std::f64::consts::TAU * vo).ln())
             - 0.5 * o2;
@@ -92,6 +105,17 @@ pub(super) fn gain_of(
         0.5 * (tau(opts, kind) - a2 - o2)
     };
     log_odds + opts.prior_log_odds
+}
+
+/// The χ² quantile at 1 − 10⁻³ for `dof` degrees of freedom (1 to 4; none free is judged
+/// as one).
+fn chi2_999(dof: usize) -> f64 {
+    match dof {
+        0 | 1 => 10.83,
+        2 => 13.82,
+        3 => 16.27,
+        _ => 18.47,
+    }
 }
 
 pub(super) fn information(p: &Problem, i: usize) -> Matrix6<f64> {
@@ -161,6 +185,7 @@ pub fn gains(p: &Problem, graph: &Graph, x: &[Pose], on: &[bool], opts: &Options
     let factors: Vec<CovFactor> = first.iter().map(|n| CovFactor::of(&n.cov)).collect();
     let mut total: Vec<Matrix6<f64>> = (0..p.n()).map(|i| information(p, i)).collect();
     let mut by_group: HashMap<(usize, usize), Matrix6<f64>> = HashMap::new();
+    let mut own: HashMap<usize, (Matrix6<f64>, Matrix6<f64>)> = HashMap::new();
     let mut rows: Vec<Row> = Vec::new();
     for (k, c) in graph.candidates.iter().enumerate() {
         if !on[k] {
@@ -175,6 +200,7 @@ pub fn gains(p: &Problem, graph: &Graph, x: &[Pose], on: &[bool], opts: &Options
         total[c.b] += ib;
         *by_group.entry((c.a, g)).or_insert_with(Matrix6::zeros) += ia;
         *by_group.entry((c.b, g)).or_insert_with(Matrix6::zeros) += ib;
+        own.insert(k, (ia, ib));
     }
     let cov_of = |info: &Matrix6<f64>| info.try_inverse().unwrap_or_else(Matrix6::zeros);
     let base: Vec<PartNoise> = (0..p.n())
@@ -199,16 +225,43 @@ pub fn gains(p: &Problem, graph: &Graph, x: &[Pose], on: &[bool], opts: &Options
             None => base[i],
         }
     };
+    let without = |i: usize, info: &Matrix6<f64>| -> PartNoise {
+        if p.var[i].is_none() {
+            return PartNoise::fixed();
+        }
+        PartNoise {
+            cov: cov_of(&(total[i] - info)),
+        }
+    };
     let world: Vec<WorldFeatures> = (0..p.n())
         .map(|i| WorldFeatures::new(p.type_of(i), &x[i]))
         .collect();
     let mut out = vec![0.0; graph.candidates.len()];
     for (gi, g) in graph.groups.iter().enumerate() {
         let (na, nb) = (noise_without(g.a, gi), noise_without(g.b, gi));
+        let any_on = by_group.contains_key(&(g.a, gi)) || by_group.contains_key(&(g.b, gi));
         for &k in &g.members {
             let c: &Candidate = &graph.candidates[k];
             let e = pair_errors(&world[c.a], &world[c.b], c.pair);
-            out[k] = gain_of(p, &e, &world[c.a], &na, &world[c.b], &nb, c.kind(), opts);
+            // Which of its dimensions the pair's other chosen relations already hold: the
+            // posterior without this relation alone.
+            let held = match own.get(&k) {
+                Some((ia, ib)) => Some((without(c.a, ia), without(c.b, ib))),
+                None if any_on => Some((base[c.a], base[c.b])),
+                None => None,
+            };
+            let held_ref = held.as_ref().map(|(a, b)| (a, b));
+            out[k] = gain_of(
+                p,
+                &e,
+                &world[c.a],
+                &na,
+                &world[c.b],
+                &nb,
+                c.kind(),
+                held_ref,
+                opts,
+            );
         }
     }
     out
