@@ -358,6 +358,32 @@ fn a_ring_beside_a_slot_is_not_put_on_it() {
     assert_eq!(f_measure(&o.relations, &truth).0, 1.0);
 }
 
+/// The second kit's k2_ringed_bridge at N3, seed 2200: the pin through the ring is taken
+/// with its collar on the slab, 3 mm low, sunk into the ring. The search's hypothesis pins
+/// the collar on the ring's top face; the classification then judged the pin's other
+/// candidates on the ring without that relation (as it leaves out every chosen relation
+/// of the pair), took the crown on the ring's underside, and the repair dropped the ring
+/// off the slab. A pinned relation holds whatever the classification says, so it now
+/// counts when its pair is judged, and the pin is found seated on the ring.
+#[test]
+fn a_pinned_relation_counts_when_its_pair_is_judged() {
+    let cat = kit2();
+    let tasks = kit2_tasks(&cat).unwrap();
+    let task = tasks.iter().find(|t| t.name == "k2_ringed_bridge").unwrap();
+    let s = observe(&task.scene, 3.0, 3.0, 2200);
+    let p = Problem::new(&cat, &s);
+    let truth = truth_relations(&p, &s);
+    let mut cache = CompatCache::new();
+    let o = run(
+        &p,
+        Method::Ag(Prior::ExactPair),
+        &Options::default(),
+        &mut cache,
+    );
+    assert!(o.converged);
+    assert_eq!(f_measure(&o.relations, &truth).0, 1.0);
+}
+
 fn tmp(name: &str) -> std::path::PathBuf {
     let d = std::env::temp_dir().join(format!("teachcell-test-{}", std::process::id()));
     std::fs::create_dir_all(&d).unwrap();

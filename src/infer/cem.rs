@@ -332,7 +332,7 @@ fn round(
     prior: Prior,
     opts: &Options,
 ) -> bool {
-    let mut g = gains(p, graph, x, on, opts);
+    let mut g = gains(p, graph, x, on, pinned, opts);
     for (k, gk) in g.iter_mut().enumerate() {
         let c = &graph.candidates[k];
         if pinned[k] {

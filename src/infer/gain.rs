@@ -179,8 +179,17 @@ impl CovFactor {
     }
 }
 
-/// Gains of every candidate at poses x given the chosen set `on`.
-pub fn gains(p: &Problem, graph: &Graph, x: &[Pose], on: &[bool], opts: &Options) -> Vec<f64> {
+/// Gains of every candidate at poses x given the chosen set `on`. A pinned relation
+/// (`CemOutcome::pinned`) holds whatever the classification says, so unlike the pair's
+/// other chosen relations it is not left out when its pair's candidates are judged.
+pub fn gains(
+    p: &Problem,
+    graph: &Graph,
+    x: &[Pose],
+    on: &[bool],
+    pinned: &[bool],
+    opts: &Options,
+) -> Vec<f64> {
     let first = posterior(p, graph, x, on, opts);
     let factors: Vec<CovFactor> = first.iter().map(|n| CovFactor::of(&n.cov)).collect();
     let mut total: Vec<Matrix6<f64>> = (0..p.n()).map(|i| information(p, i)).collect();
@@ -198,6 +207,9 @@ pub fn gains(p: &Problem, graph: &Graph, x: &[Pose], on: &[bool], opts: &Options
         let g = graph.group_of[k];
         total[c.a] += ia;
         total[c.b] += ib;
+        if pinned[k] {
+            continue;
+        }
         *by_group.entry((c.a, g)).or_insert_with(Matrix6::zeros) += ia;
         *by_group.entry((c.b, g)).or_insert_with(Matrix6::zeros) += ib;
         own.insert(k, (ia, ib));
