@@ -263,6 +263,22 @@ pub fn penetration(a: &Solid, b: &Solid) -> Option<f64> {
     }
 }
 
+/// Whether two solids touch: they overlap, or the gap between them is under `margin`.
+pub fn touching(a: &Solid, b: &Solid, margin: f64) -> bool {
+    let sa = ParryShape::new(&a.kind);
+    let sb = ParryShape::new(&b.kind);
+    matches!(
+        parry3d_f64::query::contact(
+            &sa.pose(&a.pose),
+            sa.shape(),
+            &sb.pose(&b.pose),
+            sb.shape(),
+            margin,
+        ),
+        Ok(Some(_))
+    )
+}
+
 impl CellCollider {
     /// `colinear_pairs`: part ids joined by a recognised colinear relation.
     pub fn new(

@@ -23,13 +23,14 @@
 //! rests on something. A washer whose top was taken flush with a neighbouring screw head,
 //! 2 mm above the slat it lies on, floats; so does anything held only by faces beside it.
 //! A part is supported when one of its faces points down against another part's face
-//! (a coplanar relation, normals opposed), or when it is held on a horizontal axis (a shaft
-//! across a hole). An unsupported part counts as `UNSUPPORTED_MM` of sinking, and its
+//! (a coplanar relation, normals opposed) and the two solids meet there (faces level with
+//! each other at two ends of a slat hold nothing up), or when it is held on a horizontal
+//! axis (a shaft across a hole). An unsupported part counts as `UNSUPPORTED_MM` of sinking, and its
 //! hypotheses are the candidates that would set a downward face of it on another part.
 
 use super::cem::{chosen, enter_part, relieve, settle, CemOutcome};
 use super::{finish_ag, Options, Outcome, Prior, Problem};
-use crate::arm::collision::{part_solids, penetration, Solid};
+use crate::arm::collision::{part_solids, penetration, touching, Solid, CONTACT_MM};
 use crate::geometry::{Pose, RelationKind};
 use crate::graph::contact::shafts;
 use crate::graph::Candidate;
@@ -77,18 +78,19 @@ pub struct Sink {
 /// Every pair of parts whose solids, at poses `x` with relations `rels` holding, overlap
 /// deeper than `SINK_MM`; a shaft is not checked against a part whose hole it holds
 /// colinear.
-pub fn sinking(p: &Problem, x: &[Pose], rels: &[Candidate]) -> Vec<Sink> {
-    let solids: Vec<Vec<Solid>> = (0..p.n())
-        .map(|i| {
-            part_solids(p.type_of(i))
-                .into_iter()
-                .map(|s| Solid {
-                    kind: s.kind,
-                    pose: x[i] * s.pose,
-                })
-                .collect()
+/// Part i's solids at its pose in `x`.
+fn placed_solids(p: &Problem, x: &[Pose], i: usize) -> Vec<Solid> {
+    part_solids(p.type_of(i))
+        .into_iter()
+        .map(|s| Solid {
+            kind: s.kind,
+            pose: x[i] * s.pose,
         })
-        .collect();
+        .collect()
+}
+
+pub fn sinking(p: &Problem, x: &[Pose], rels: &[Candidate]) -> Vec<Sink> {
+    let solids: Vec<Vec<Solid>> = (0..p.n()).map(|i| placed_solids(p, x, i)).collect();
     let reach: Vec<f64> = (0..p.n())
         .map(|i| {
             solids[i]
@@ -234,13 +236,28 @@ fn rests_on(p: &Problem, x: &[Pose], a: usize, fa: usize, b: usize, fb: usize) -
 /// doc).
 pub fn unsupported(p: &Problem, x: &[Pose], rels: &[Candidate]) -> Vec<usize> {
     let mut held = vec![false; p.n()];
+    let mut solids: Vec<Option<Vec<Solid>>> = vec![None; p.n()];
+    let mut touch = |a: usize, b: usize| -> bool {
+        for i in [a, b] {
+            solids[i].get_or_insert_with(|| placed_solids(p, x, i));
+        }
+        let (sa, sb) = (
+            solids[a].as_ref().expect("set"),
+            solids[b].as_ref().expect("set"),
+        );
+        sa.iter()
+            .any(|s| sb.iter().any(|t| touching(s, t, CONTACT_MM)))
+    };
     for c in rels {
         match c.kind() {
             RelationKind::Coplanar => {
-                if rests_on(p, x, c.a, c.pair.fa, c.b, c.pair.fb) {
+                // Faces in one plane hold a part up only where the solids meet: a cube's
+                // bottom level with a washer's top at the other end of the slat rests on
+                // nothing.
+                if rests_on(p, x, c.a, c.pair.fa, c.b, c.pair.fb) && !held[c.a] && touch(c.a, c.b) {
                     held[c.a] = true;
                 }
-                if rests_on(p, x, c.b, c.pair.fb, c.a, c.pair.fa) {
+                if rests_on(p, x, c.b, c.pair.fb, c.a, c.pair.fa) && !held[c.b] && touch(c.a, c.b) {
                     held[c.b] = true;
                 }
             }
