@@ -47,8 +47,9 @@ const DOWN_COS: f64 = 0.5;
 const HORIZONTAL_SIN: f64 = 0.7;
 
 /// Pins a chain of hypotheses may hold (a washer stack 4 mm low needs the screw on the
-/// top washer and then the bottom washer on the slat, one after the other).
-const MAX_PINS: usize = 2;
+/// top washer and then the bottom washer on the slat, one after the other; kit2's slab
+/// seen on a ring with the ring and a standing block left floating needs three).
+const MAX_PINS: usize = 3;
 /// Hypotheses weighed per sinking pair, the colinear ones first.
 const PER_PAIR: usize = 2;
 /// Sinking pairs whose hypotheses are weighed, the deepest first.
@@ -56,8 +57,8 @@ const PAIRS: usize = 3;
 /// The search mends a few local faults; an answer with more (a large scene gone wrong in
 /// many places) is returned as it is: weighing hypotheses for each would cost seconds.
 const MAX_FAULTS: usize = 6;
-/// Hypotheses weighed per answer at most.
-const MAX_TRIALS: usize = 16;
+/// Hypotheses weighed per answer at most (16 cut the third pin's chains short at N4).
+const MAX_TRIALS: usize = 32;
 /// Answers carried from one pin to the next.
 const BEAM: usize = 3;
 /// An answer must sink less than the one it replaces by this much in all, mm.
