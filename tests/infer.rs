@@ -388,24 +388,27 @@ fn a_pinned_relation_counts_when_its_pair_is_judged() {
 /// was taken level with the top of the washer (4 mm thick) three holes along, its bottom on
 /// the washer's top face: held up, by the relations alone, by a washer 90 mm away. Faces
 /// in one plane hold a part up only where the solids meet, so the cube floats, and the
-/// search sets it down on the slat.
+/// search sets it down on the slat. Seed 5102 has the cube and the second screw both
+/// wrong, and needs a chain of three hypotheses.
 #[test]
 fn a_face_level_with_another_part_far_away_holds_nothing_up() {
     let cat = kit();
     let tasks = paper_tasks(&cat).unwrap();
     let task = tasks.iter().find(|t| t.name == "t7_real_task").unwrap();
-    let s = observe(&task.scene, 2.0, 2.0, 5100);
-    let p = Problem::new(&cat, &s);
-    let truth = truth_relations(&p, &s);
     let mut cache = CompatCache::new();
-    let o = run(
-        &p,
-        Method::Ag(Prior::ExactPair),
-        &Options::default(),
-        &mut cache,
-    );
-    assert!(o.converged);
-    assert_eq!(f_measure(&o.relations, &truth).0, 1.0);
+    for seed in [5100, 5102] {
+        let s = observe(&task.scene, 2.0, 2.0, seed);
+        let p = Problem::new(&cat, &s);
+        let truth = truth_relations(&p, &s);
+        let o = run(
+            &p,
+            Method::Ag(Prior::ExactPair),
+            &Options::default(),
+            &mut cache,
+        );
+        assert!(o.converged);
+        assert_eq!(f_measure(&o.relations, &truth).0, 1.0, "seed {seed}");
+    }
 }
 
 fn tmp(name: &str) -> std::path::PathBuf {
