@@ -15,32 +15,13 @@ use teachcell::eval::noise::observe;
 use teachcell::eval::tasks::paper_tasks;
 use teachcell::plan::PoseRecord;
 
+mod common;
+use common::Scratch;
+
 const BIN: &str = env!("CARGO_BIN_EXE_teachcell");
 
-/// A test's scratch directory: made empty, removed when the test passes, kept for a look
-/// when it fails.
-struct Scratch(PathBuf);
-
-impl std::ops::Deref for Scratch {
-    type Target = Path;
-    fn deref(&self) -> &Path {
-        &self.0
-    }
-}
-
-impl Drop for Scratch {
-    fn drop(&mut self) {
-        if !std::thread::panicking() {
-            let _ = std::fs::remove_dir_all(&self.0);
-        }
-    }
-}
-
 fn tmp(name: &str) -> Scratch {
-    let d = std::env::temp_dir().join(format!("teachcell-daemon-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    Scratch(d)
+    Scratch::new(&format!("daemon-{name}"))
 }
 
 /// The repository's cell configuration with the daemon's sections replaced: paths made

@@ -1,6 +1,8 @@
 //! Inference end to end: the refinement's guarantees, AG against RDV where the greedy choice
 //! is wrong, the `teachcell infer` command on real files, and its bad-input exit status.
 
+mod common;
+use common::Scratch;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use proptest::prelude::*;
 use std::process::Command;
@@ -411,19 +413,14 @@ fn a_face_level_with_another_part_far_away_holds_nothing_up() {
     }
 }
 
-fn tmp(name: &str) -> std::path::PathBuf {
-    let d = std::env::temp_dir().join(format!("teachcell-test-{}", std::process::id()));
-    std::fs::create_dir_all(&d).unwrap();
-    d.join(name)
-}
-
 #[test]
 fn infer_command_writes_an_exact_result() {
     let cat = kit();
     let tasks = paper_tasks(&cat).unwrap();
     let s = observe(&tasks[1].scene, 1.0, 1.0, 3);
-    let scene_path = tmp("scene.json");
-    let out_path = tmp("result.json");
+    let dir = Scratch::new("infer-command");
+    let scene_path = dir.join("scene.json");
+    let out_path = dir.join("result.json");
     std::fs::write(&scene_path, write_scene(&s)).unwrap();
     let status = Command::new(env!("CARGO_BIN_EXE_teachcell"))
         .args(["infer", "--catalog", "config/parts.toml", "--scene"])
@@ -452,7 +449,8 @@ fn infer_command_writes_an_exact_result() {
 
 #[test]
 fn infer_command_rejects_bad_input_with_status_2_naming_file_and_field() {
-    let scene_path = tmp("bad.json");
+    let dir = Scratch::new("infer-bad-input");
+    let scene_path = dir.join("bad.json");
     std::fs::write(
         &scene_path,
         r#"{"format":"teachcell.scene/1","parts":[{"id":"c","type":"cube","observed":{"t":[0,0,0],"q":[1,0,0,0.5]}}]}"#,
@@ -675,7 +673,8 @@ fn a_part_touching_nothing_leaves_the_others_relations_alone() {
 /// cube turned 90° about x, observed with |q| = 1 + 8.8e-7, rests exactly on the plate.
 #[test]
 fn quaternions_at_the_edge_of_the_unit_tolerance_give_exact_results() {
-    let scene_path = tmp("edge_q.json");
+    let dir = Scratch::new("infer-edge-q");
+    let scene_path = dir.join("edge_q.json");
     std::fs::write(
         &scene_path,
         r#"{"format":"teachcell.scene/1","parts":[

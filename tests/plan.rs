@@ -2,6 +2,8 @@
 //! in the default cell; the plan's insertions follow the recognised relations; every target
 //! is the IK of its pose within limits; bad input and unplannable parts fail clearly.
 
+mod common;
+use common::Scratch;
 use std::sync::OnceLock;
 use teachcell::arm::Robot;
 use teachcell::catalog::{parse_catalog, Catalog};
@@ -198,12 +200,6 @@ fn every_task_plans_and_insertions_follow_the_relations() {
     }
 }
 
-fn tmp(name: &str) -> std::path::PathBuf {
-    let d = std::env::temp_dir().join(format!("teachcell-plan-test-{}", std::process::id()));
-    std::fs::create_dir_all(&d).unwrap();
-    d.join(name)
-}
-
 fn teachcell(args: &[&str]) -> std::process::Output {
     std::process::Command::new(env!("CARGO_BIN_EXE_teachcell"))
         .args(args)
@@ -214,9 +210,10 @@ fn teachcell(args: &[&str]) -> std::process::Output {
 #[test]
 fn plan_command_writes_the_plan_and_a_summary() {
     let (name, r) = &results()[7];
-    let result = tmp(&format!("{name}.json"));
+    let dir = Scratch::new("plan-command");
+    let result = dir.join(format!("{name}.json"));
     std::fs::write(&result, teachcell::scene::write_result(r)).unwrap();
-    let out = tmp("t9.plan.json");
+    let out = dir.join("t9.plan.json");
     let o = teachcell(&[
         "plan",
         "--catalog",
@@ -245,14 +242,15 @@ fn plan_command_writes_the_plan_and_a_summary() {
 #[test]
 fn plan_command_bad_input_is_status_2_and_unplannable_is_1_with_nothing_written() {
     let (_, r) = &results()[1];
-    let result = tmp("t3.json");
+    let dir = Scratch::new("plan-bad-input");
+    let result = dir.join("t3.json");
     std::fs::write(&result, teachcell::scene::write_result(r)).unwrap();
-    let bad_cell = tmp("bad_cell.toml");
+    let bad_cell = dir.join("bad_cell.toml");
     let text = include_str!("../config/cell.toml")
         .replace("q = [0, 0, 0, 1] }", "q = [0, 0, 0, 1.1] }")
         .replace("urdf = \"../robots/irb120_3_58.urdf\"\n", "");
     std::fs::write(&bad_cell, text).unwrap();
-    let out = tmp("never.json");
+    let out = dir.join("never.json");
     let args = |cell: &str, res: &str| {
         vec![
             "plan".to_string(),
@@ -288,7 +286,7 @@ fn plan_command_bad_input_is_status_2_and_unplannable_is_1_with_nothing_written(
         .unwrap();
     let id = screw.id.clone();
     screw.world_from_part.translation.vector.x -= 1000.0;
-    let far_file = tmp("far.json");
+    let far_file = dir.join("far.json");
     std::fs::write(&far_file, teachcell::scene::write_result(&far)).unwrap();
     let o = run(args("config/cell.toml", far_file.to_str().unwrap()));
     let err = String::from_utf8_lossy(&o.stderr);

@@ -1,0 +1,33 @@
+//! What several integration tests share: a scratch directory per test.
+
+use std::path::{Path, PathBuf};
+
+/// A test's scratch directory: made empty, removed when the test passes, kept for a look
+/// when it fails.
+pub struct Scratch(PathBuf);
+
+impl Scratch {
+    /// `teachcell-<label>-<pid>` under the system's temporary directory; `label` names the
+    /// test, so tests running at once do not share one.
+    pub fn new(label: &str) -> Scratch {
+        let d = std::env::temp_dir().join(format!("teachcell-{label}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        std::fs::create_dir_all(&d).unwrap();
+        Scratch(d)
+    }
+}
+
+impl std::ops::Deref for Scratch {
+    type Target = Path;
+    fn deref(&self) -> &Path {
+        &self.0
+    }
+}
+
+impl Drop for Scratch {
+    fn drop(&mut self) {
+        if !std::thread::panicking() {
+            let _ = std::fs::remove_dir_all(&self.0);
+        }
+    }
+}
