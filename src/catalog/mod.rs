@@ -13,9 +13,18 @@ use nalgebra::{Isometry3, Point3, Unit, Vector3};
 #[derive(Debug, Clone)]
 pub struct Catalog {
     pub types: Vec<PartType>,
+    /// The scale over which the offsets between unrelated features spread, mm: the
+    /// largest dimension of any part — the base, where there is one, which bounds the
+    /// scene (`infer::gain`).
+    pub spread_mm: f64,
 }
 
 impl Catalog {
+    pub fn new(types: Vec<PartType>) -> Catalog {
+        let spread_mm = spread_mm(&types);
+        Catalog { types, spread_mm }
+    }
+
     /// Index of a part type by its name.
     pub fn type_index(&self, name: &str) -> Option<usize> {
         self.types.iter().position(|t| t.name == name)
@@ -88,4 +97,34 @@ pub struct Grasp {
 pub struct Symmetry {
     pub axis: Unit<Vector3<f64>>,
     pub order: u32,
+}
+
+/// The largest dimension of any solid, or side of the box around any part's feature
+/// samples, of the types, mm (at least 1).
+fn spread_mm(types: &[PartType]) -> f64 {
+    let mut out: f64 = 1.0;
+    for t in types {
+        for s in &t.shapes {
+            let d = match &s.kind {
+                ShapeKind::Box { size } => size.max(),
+                ShapeKind::Cylinder { radius, length } => length.max(2.0 * radius),
+            };
+            out = out.max(d);
+        }
+        let mut lo = nalgebra::Vector3::repeat(f64::INFINITY);
+        let mut hi = -lo;
+        for q in t
+            .planes
+            .iter()
+            .flat_map(|f| &f.samples)
+            .chain(t.axes.iter().flat_map(|f| &f.samples))
+        {
+            lo = lo.inf(&q.coords);
+            hi = hi.sup(&q.coords);
+        }
+        if lo.x <= hi.x {
+            out = out.max((hi - lo).max());
+        }
+    }
+    out
 }

@@ -319,7 +319,7 @@ impl<'t> Cx<'t> {
             seen.insert(ty.name.clone(), name_node.path.clone());
             types.push(ty);
         }
-        Ok(Catalog { types })
+        Ok(Catalog::new(types))
     }
 
     fn part<'a, 'i>(&self, part: &Node<'a, 'i>) -> Res<(PartType, Node<'a, 'i>)> {

@@ -55,7 +55,7 @@ pub fn tau(opts: &Options, kind: RelationKind) -> f64 {
 /// paper's test as the gate — a relation the observations reject at 1 − 10⁻³ is not taken
 /// — and weighs a relation that passes it by a likelihood ratio for its offset: on,
 /// Gaussian at its predicted variance; off, spread evenly over the scene
-/// (`Problem::spread_mm` per dimension of the offset). The angle keeps the paper's form,
+/// (`Catalog::spread_mm` per dimension of the offset). The angle keeps the paper's form,
 /// ½(τ_a − a²/v_a): assembled parts stand square to each other, so a parallel pair of
 /// features says little either way and no density for unrelated angles would be more than
 /// a guess.
@@ -94,7 +94,7 @@ pub(super) fn gain_of(
         // the offset alone stray to 18.5 where 2 dof allow 13.8.
         let paper = 0.5 * (chi2_999(free_dims) - a2 - o2);
         let likelihood = 0.5 * (opts.tau_angle - a2)
-            + dof * (p.spread_mm.ln() - 0.5 * (std::f64::consts::TAU * vo).ln())
+            + dof * (p.catalog.spread_mm.ln() - 0.5 * (std::f64::consts::TAU * vo).ln())
             - 0.5 * o2;
         if paper > 0.0 {
             likelihood

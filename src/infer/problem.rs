@@ -21,41 +21,6 @@ pub struct Problem<'a> {
     pub sigma_t: Vec<f64>,
     /// Radians.
     pub sigma_r: Vec<f64>,
-    /// The scale over which the offsets between unrelated features spread, mm: the
-    /// largest dimension of any part in the catalogue — the base, where there is one, which
-    /// bounds the scene (`gain::gain_of`).
-    pub spread_mm: f64,
-}
-
-/// The largest dimension of any solid, or side of the box around any part's feature
-/// samples, in the catalogue, mm (at least 1).
-fn spread_mm(catalog: &Catalog) -> f64 {
-    use crate::catalog::ShapeKind;
-    let mut out: f64 = 1.0;
-    for t in &catalog.types {
-        for s in &t.shapes {
-            let d = match &s.kind {
-                ShapeKind::Box { size } => size.max(),
-                ShapeKind::Cylinder { radius, length } => length.max(2.0 * radius),
-            };
-            out = out.max(d);
-        }
-        let mut lo = nalgebra::Vector3::repeat(f64::INFINITY);
-        let mut hi = -lo;
-        for q in t
-            .planes
-            .iter()
-            .flat_map(|f| &f.samples)
-            .chain(t.axes.iter().flat_map(|f| &f.samples))
-        {
-            lo = lo.inf(&q.coords);
-            hi = hi.sup(&q.coords);
-        }
-        if lo.x <= hi.x {
-            out = out.max((hi - lo).max());
-        }
-    }
-    out
 }
 
 impl<'a> Problem<'a> {
@@ -71,7 +36,6 @@ impl<'a> Problem<'a> {
             }
         }
         Problem {
-            spread_mm: spread_mm(catalog),
             catalog,
             scene,
             var,
@@ -200,7 +164,6 @@ impl Problem<'_> {
             obs: self.obs.clone(),
             sigma_t: self.sigma_t.clone(),
             sigma_r: self.sigma_r.clone(),
-            spread_mm: self.spread_mm,
         }
     }
 }
