@@ -249,6 +249,16 @@ impl ParryShape {
 
 /// Penetration depth of two solids (> 0 overlapping), or None when apart or touching.
 pub fn penetration(a: &Solid, b: &Solid) -> Option<f64> {
+    signed_distance(a, b, 0.0).filter(|d| *d < 0.0).map(|d| -d)
+}
+
+/// Whether two solids touch: they overlap, or the gap between them is under `margin`.
+pub fn touching(a: &Solid, b: &Solid, margin: f64) -> bool {
+    signed_distance(a, b, margin).is_some()
+}
+
+/// The distance between two solids (negative overlapping), when under `margin`.
+fn signed_distance(a: &Solid, b: &Solid, margin: f64) -> Option<f64> {
     let sa = ParryShape::new(&a.kind);
     let sb = ParryShape::new(&b.kind);
     match parry3d_f64::query::contact(
@@ -256,27 +266,11 @@ pub fn penetration(a: &Solid, b: &Solid) -> Option<f64> {
         sa.shape(),
         &sb.pose(&b.pose),
         sb.shape(),
-        0.0,
+        margin,
     ) {
-        Ok(Some(c)) if c.dist < 0.0 => Some(-c.dist),
+        Ok(Some(c)) => Some(c.dist),
         _ => None,
     }
-}
-
-/// Whether two solids touch: they overlap, or the gap between them is under `margin`.
-pub fn touching(a: &Solid, b: &Solid, margin: f64) -> bool {
-    let sa = ParryShape::new(&a.kind);
-    let sb = ParryShape::new(&b.kind);
-    matches!(
-        parry3d_f64::query::contact(
-            &sa.pose(&a.pose),
-            sa.shape(),
-            &sb.pose(&b.pose),
-            sb.shape(),
-            margin,
-        ),
-        Ok(Some(_))
-    )
 }
 
 impl CellCollider {

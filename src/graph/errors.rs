@@ -152,15 +152,9 @@ fn free_2d(c: &[[f64; 2]; 2], s: f64, free: f64) -> usize {
 /// A dimension is free when the parts' uncertainty moves it by more than these (σ 0.2°
 /// and 0.1 mm): a part held by a relation to 0.01 mm (`Options::sigma_rel`) is well under
 /// both, one known only from a camera well over.
-fn free_limits() -> (f64, f64) {
-    (
-        FREE_ANGLE_RAD * FREE_ANGLE_RAD,
-        FREE_OFFSET_MM * FREE_OFFSET_MM,
-    )
-}
-
 const FREE_ANGLE_RAD: f64 = 0.2 * std::f64::consts::PI / 180.0;
-const FREE_OFFSET_MM: f64 = 0.1;
+const FREE_ANGLE_VAR: f64 = FREE_ANGLE_RAD * FREE_ANGLE_RAD;
+const FREE_OFFSET_VAR: f64 = 0.1 * 0.1;
 
 fn perp_distance(p: &Point3<f64>, f: &WorldFeature) -> f64 {
     let w = p - f.point;
@@ -369,18 +363,18 @@ impl PairErrors {
             RelationKind::Coplanar => (
                 self.offset.powi(2) / co_plane,
                 co_plane,
-                usize::from(co_plane - so > free_limits().1),
+                usize::from(co_plane - so > FREE_OFFSET_VAR),
             ),
             RelationKind::Colinear => {
                 let (q, det) = mahalanobis_2d(&self.offset_vec, &co);
-                (q, det.sqrt(), free_2d(&co, so, free_limits().1))
+                (q, det.sqrt(), free_2d(&co, so, FREE_OFFSET_VAR))
             }
         };
         Normalised {
             angle2,
             offset2,
             offset_var,
-            free_dims: free_2d(&ca, sa, free_limits().0) + free_offset,
+            free_dims: free_2d(&ca, sa, FREE_ANGLE_VAR) + free_offset,
         }
     }
 

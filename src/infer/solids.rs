@@ -16,7 +16,7 @@
 //! and the refined answer that sinks least replaces the old one — ties broken by the
 //! observations' likelihood. Either part may be the one that moved wrongly (the slat
 //! beside the screw, or the screw beside the slat's hole), so both are tried. A chain of
-//! two hypotheses is followed where one only moves the sink elsewhere. Answers without a
+//! up to three hypotheses is followed where one only moves the sink elsewhere. Answers without a
 //! sink are left exactly as they were.
 //!
 //! Gravity too (formats.md: world z is up against it): a part the demonstrator let go of
@@ -25,8 +25,9 @@
 //! A part is supported when one of its faces points down against another part's face
 //! (a coplanar relation, normals opposed) and the two solids meet there (faces level with
 //! each other at two ends of a slat hold nothing up), or when it is held on a horizontal
-//! axis (a shaft across a hole). An unsupported part counts as `UNSUPPORTED_MM` of sinking, and its
-//! hypotheses are the candidates that would set a downward face of it on another part.
+//! axis (a shaft across a hole). An unsupported part counts as `UNSUPPORTED_MM` of
+//! sinking, and its hypotheses are the candidates that would set a downward face of it on
+//! another part.
 
 use super::cem::{chosen, enter_part, relieve, settle, CemOutcome};
 use super::{finish_ag, Options, Outcome, Prior, Problem};
