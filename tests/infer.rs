@@ -10,7 +10,7 @@ use teachcell::catalog::{parse_catalog, Catalog};
 use teachcell::eval::metrics::f_measure;
 use teachcell::eval::noise::observe;
 use teachcell::eval::paper::truth_relations;
-use teachcell::eval::tasks::{kit2_tasks, paper_tasks};
+use teachcell::eval::tasks::{kit2_tasks, paper_tasks, Task};
 use teachcell::graph::CompatCache;
 use teachcell::infer::{
     refine, run, sinking, spanning, unsupported, Method, Options, Prior, Problem, EXACT_MM,
@@ -256,6 +256,29 @@ fn answers_with_solids_sinking_or_floating_are_mended() {
     }
 }
 
+/// One trial of AG on the task `name` of `tasks`, observed at `sigma` (mm and degrees) with
+/// `seed`: whether it converged, and its F against the true relations.
+fn ag_trial(
+    cat: &Catalog,
+    tasks: &[Task],
+    name: &str,
+    sigma: f64,
+    seed: u64,
+    opts: &Options,
+) -> (bool, f64) {
+    let task = tasks.iter().find(|t| t.name == name).unwrap();
+    let s = observe(&task.scene, sigma, sigma, seed);
+    let p = Problem::new(cat, &s);
+    let truth = truth_relations(&p, &s);
+    let o = run(
+        &p,
+        Method::Ag(Prior::ExactPair),
+        opts,
+        &mut CompatCache::new(),
+    );
+    (o.converged, f_measure(&o.relations, &truth).0)
+}
+
 /// t8's slat lies across two rows of cubes with its holes over theirs; 5 mm aside, its
 /// side is flush with all of theirs, and from the slat's observation at 2 mm the two are
 /// hard to tell. Under the paper's τ test both pass and CEM took the flush one in these
@@ -266,22 +289,22 @@ fn answers_with_solids_sinking_or_floating_are_mended() {
 fn holes_lined_up_beat_sides_flush_when_offsets_are_weighed_by_likelihood() {
     let cat = kit();
     let tasks = paper_tasks(&cat).unwrap();
-    let task = tasks.iter().find(|t| t.name == "t8_double_deck").unwrap();
-    let mut cache = CompatCache::new();
+    let paper = Options {
+        offset_spread: false,
+        ..Options::default()
+    };
     for seed in [6100, 6102] {
-        let s = observe(&task.scene, 2.0, 2.0, seed);
-        let p = Problem::new(&cat, &s);
-        let truth = truth_relations(&p, &s);
-        let ag = Method::Ag(Prior::ExactPair);
-        let paper = Options {
-            offset_spread: false,
-            ..Options::default()
-        };
-        let before = run(&p, ag, &paper, &mut cache);
-        assert!(f_measure(&before.relations, &truth).0 < 0.95, "seed {seed}");
-        let after = run(&p, ag, &Options::default(), &mut cache);
-        assert!(after.converged);
-        assert_eq!(f_measure(&after.relations, &truth).0, 1.0, "seed {seed}");
+        let (_, before) = ag_trial(&cat, &tasks, "t8_double_deck", 2.0, seed, &paper);
+        assert!(before < 0.95, "seed {seed}");
+        let after = ag_trial(
+            &cat,
+            &tasks,
+            "t8_double_deck",
+            2.0,
+            seed,
+            &Options::default(),
+        );
+        assert_eq!(after, (true, 1.0), "seed {seed}");
     }
 }
 
@@ -294,20 +317,9 @@ fn holes_lined_up_beat_sides_flush_when_offsets_are_weighed_by_likelihood() {
 fn a_cube_between_two_holes_is_not_snapped_onto_one() {
     let cat = kit();
     let tasks = paper_tasks(&cat).unwrap();
-    let task = tasks.iter().find(|t| t.name == "t6_side_bolt").unwrap();
-    let mut cache = CompatCache::new();
     for seed in [4202, 4203, 4204] {
-        let s = observe(&task.scene, 3.0, 3.0, seed);
-        let p = Problem::new(&cat, &s);
-        let truth = truth_relations(&p, &s);
-        let o = run(
-            &p,
-            Method::Ag(Prior::ExactPair),
-            &Options::default(),
-            &mut cache,
-        );
-        assert!(o.converged);
-        assert_eq!(f_measure(&o.relations, &truth).0, 1.0, "seed {seed}");
+        let trial = ag_trial(&cat, &tasks, "t6_side_bolt", 3.0, seed, &Options::default());
+        assert_eq!(trial, (true, 1.0), "seed {seed}");
     }
 }
 
@@ -320,19 +332,15 @@ fn a_cube_between_two_holes_is_not_snapped_onto_one() {
 fn a_slat_held_at_its_middle_hole_is_judged_by_its_turn_alone() {
     let cat = kit();
     let tasks = paper_tasks(&cat).unwrap();
-    let task = tasks.iter().find(|t| t.name == "t8_double_deck").unwrap();
-    let s = observe(&task.scene, 2.0, 2.0, 6101);
-    let p = Problem::new(&cat, &s);
-    let truth = truth_relations(&p, &s);
-    let mut cache = CompatCache::new();
-    let o = run(
-        &p,
-        Method::Ag(Prior::ExactPair),
+    let trial = ag_trial(
+        &cat,
+        &tasks,
+        "t8_double_deck",
+        2.0,
+        6101,
         &Options::default(),
-        &mut cache,
     );
-    assert!(o.converged);
-    assert_eq!(f_measure(&o.relations, &truth).0, 1.0);
+    assert_eq!(trial, (true, 1.0));
 }
 
 /// The second kit's k2_mixed at N2, seed 3100: a ring lies on a slab 12 mm from one of its
@@ -343,21 +351,8 @@ fn a_slat_held_at_its_middle_hole_is_judged_by_its_turn_alone() {
 fn a_ring_beside_a_slot_is_not_put_on_it() {
     let cat = kit2();
     let tasks = kit2_tasks(&cat).unwrap();
-    let task = tasks.iter().find(|t| t.name == "k2_mixed").unwrap();
-    let s = observe(&task.scene, 2.0, 2.0, 3100);
-    let p = Problem::new(&cat, &s);
-    let truth = truth_relations(&p, &s);
-    let mut cache = CompatCache::new();
-    let o = run(
-        &p,
-        Method::Ag(Prior::ExactPair),
-        &Options::default(),
-        &mut cache,
-    );
-    assert!(o.converged);
-    let false_ones: Vec<_> = o.relations.iter().filter(|c| !truth.contains(c)).collect();
-    assert!(false_ones.is_empty(), "{false_ones:?}");
-    assert_eq!(f_measure(&o.relations, &truth).0, 1.0);
+    let trial = ag_trial(&cat, &tasks, "k2_mixed", 2.0, 3100, &Options::default());
+    assert_eq!(trial, (true, 1.0));
 }
 
 /// The second kit's k2_ringed_bridge at N3, seed 2200: the pin through the ring is taken
@@ -371,19 +366,15 @@ fn a_ring_beside_a_slot_is_not_put_on_it() {
 fn a_pinned_relation_counts_when_its_pair_is_judged() {
     let cat = kit2();
     let tasks = kit2_tasks(&cat).unwrap();
-    let task = tasks.iter().find(|t| t.name == "k2_ringed_bridge").unwrap();
-    let s = observe(&task.scene, 3.0, 3.0, 2200);
-    let p = Problem::new(&cat, &s);
-    let truth = truth_relations(&p, &s);
-    let mut cache = CompatCache::new();
-    let o = run(
-        &p,
-        Method::Ag(Prior::ExactPair),
+    let trial = ag_trial(
+        &cat,
+        &tasks,
+        "k2_ringed_bridge",
+        3.0,
+        2200,
         &Options::default(),
-        &mut cache,
     );
-    assert!(o.converged);
-    assert_eq!(f_measure(&o.relations, &truth).0, 1.0);
+    assert_eq!(trial, (true, 1.0));
 }
 
 /// t7 at N2, seed 5100: the cube stacked on the slat's end hole is seen 3.6 mm high and
@@ -396,20 +387,9 @@ fn a_pinned_relation_counts_when_its_pair_is_judged() {
 fn a_face_level_with_another_part_far_away_holds_nothing_up() {
     let cat = kit();
     let tasks = paper_tasks(&cat).unwrap();
-    let task = tasks.iter().find(|t| t.name == "t7_real_task").unwrap();
-    let mut cache = CompatCache::new();
     for seed in [5100, 5102] {
-        let s = observe(&task.scene, 2.0, 2.0, seed);
-        let p = Problem::new(&cat, &s);
-        let truth = truth_relations(&p, &s);
-        let o = run(
-            &p,
-            Method::Ag(Prior::ExactPair),
-            &Options::default(),
-            &mut cache,
-        );
-        assert!(o.converged);
-        assert_eq!(f_measure(&o.relations, &truth).0, 1.0, "seed {seed}");
+        let trial = ag_trial(&cat, &tasks, "t7_real_task", 2.0, seed, &Options::default());
+        assert_eq!(trial, (true, 1.0), "seed {seed}");
     }
 }
 

@@ -226,23 +226,19 @@ pub fn gains(
             }
         })
         .collect();
-    let noise_without = |i: usize, g: usize| -> PartNoise {
-        if p.var[i].is_none() {
-            return PartNoise::fixed();
-        }
-        match by_group.get(&(i, g)) {
-            Some(own) => PartNoise {
-                cov: cov_of(&(total[i] - own)),
-            },
-            None => base[i],
-        }
-    };
+    // Part i's pose covariance without the information `info` of some of its relations.
     let without = |i: usize, info: &Matrix6<f64>| -> PartNoise {
         if p.var[i].is_none() {
             return PartNoise::fixed();
         }
         PartNoise {
             cov: cov_of(&(total[i] - info)),
+        }
+    };
+    let noise_without = |i: usize, g: usize| -> PartNoise {
+        match by_group.get(&(i, g)) {
+            Some(own) => without(i, own),
+            None => base[i],
         }
     };
     let world: Vec<WorldFeatures> = (0..p.n())
