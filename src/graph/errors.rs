@@ -275,31 +275,6 @@ fn offset_variance(pose: &Pose, noise: &PartNoise, e: &PairErrors, kind: Relatio
 }
 
 impl PairErrors {
-    fn angle_variance(
-        &self,
-        wa: &WorldFeatures,
-        na: &PartNoise,
-        wb: &WorldFeatures,
-        nb: &PartNoise,
-    ) -> f64 {
-        angle_variance(&wa.pose, na, self)
-            + angle_variance(&wb.pose, nb, self)
-            + SLACK_ANGLE_RAD.powi(2)
-    }
-
-    fn offset_variance(
-        &self,
-        wa: &WorldFeatures,
-        na: &PartNoise,
-        wb: &WorldFeatures,
-        nb: &PartNoise,
-        kind: RelationKind,
-    ) -> f64 {
-        offset_variance(&wa.pose, na, self, kind)
-            + offset_variance(&wb.pose, nb, self, kind)
-            + SLACK_OFFSET_MM.powi(2)
-    }
-
     /// The angle and offset against their predicted covariance across the feature line:
     /// after a part's relations pin some of its freedoms, what is left may move a feature
     /// one way only, and an error along that way is judged by that way's variance.
@@ -400,9 +375,19 @@ impl PairErrors {
         pair: FeaturePair,
         k: f64,
     ) -> bool {
-        // The angle first: most feature pairs of a scene are not even parallel.
-        self.angle <= k * self.angle_variance(wa, na, wb, nb).sqrt()
-            && self.offset <= k * self.offset_variance(wa, na, wb, nb, pair.kind).sqrt()
+        // The angle first: most feature pairs of a scene are not even parallel. Each error
+        // against the mean of its directions' variances: at the observations, where the
+        // gate is applied, a part's uncertainty is alike in every direction.
+        let va = angle_variance(&wa.pose, na, self)
+            + angle_variance(&wb.pose, nb, self)
+            + SLACK_ANGLE_RAD.powi(2);
+        if self.angle > k * va.sqrt() {
+            return false;
+        }
+        let vo = offset_variance(&wa.pose, na, self, pair.kind)
+            + offset_variance(&wb.pose, nb, self, pair.kind)
+            + SLACK_OFFSET_MM.powi(2);
+        self.offset <= k * vo.sqrt()
     }
 }
 

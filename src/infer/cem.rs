@@ -29,7 +29,7 @@ pub struct CemOutcome {
     pub pinned: Vec<bool>,
     pub iterations: usize,
     pub settled: bool,
-    /// Each part's pose covariance given the chosen relations (`posterior_of`), kept
+    /// Each part's pose covariance given the chosen relations (`posterior_sum`), kept
     /// while neither its relations nor the poses they involve change.
     pub noise: Vec<Option<Posterior>>,
 }

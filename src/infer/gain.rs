@@ -275,20 +275,8 @@ pub fn gains(
     out
 }
 
-/// Part `j`'s pose covariance given the chosen relations: `posterior` for one part, from
-/// the relations touching it, summed in the same order.
-pub(super) fn posterior_of(
-    p: &Problem,
-    graph: &Graph,
-    x: &[Pose],
-    on: &[bool],
-    opts: &Options,
-    j: usize,
-    rows: &mut Vec<Row>,
-) -> PartNoise {
-    posterior_sum(p, graph, x, on, opts, j, rows).noise
-}
-
+/// Part `j`'s pose information and covariance given the chosen relations: `posterior`
+/// for one part, from the relations touching it, summed in the same order.
 pub(super) fn posterior_sum(
     p: &Problem,
     graph: &Graph,

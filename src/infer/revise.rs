@@ -21,7 +21,7 @@
 
 use super::cem::{chosen, enter_part, relieve, CemOutcome};
 use super::classify::Prior;
-use super::gain::{gain_of, posterior_of};
+use super::gain::{gain_of, posterior_sum};
 use super::mstep::m_step;
 use super::problem::Problem;
 use super::Options;
@@ -45,7 +45,7 @@ pub(super) fn revise(
     opts: &Options,
 ) {
     let mut rows: Vec<Row> = Vec::new();
-    let nk = posterior_of(p, &s.graph, &s.poses, &s.on, opts, k, &mut rows);
+    let nk = posterior_sum(p, &s.graph, &s.poses, &s.on, opts, k, &mut rows).noise;
     let wk = WorldFeatures::new(p.type_of(k), &s.poses[k]);
     let mut near: Vec<(usize, f64)> = Vec::new();
     for &c in s.graph.of_part(k) {
