@@ -215,8 +215,13 @@ struct Browser {
 
 impl Browser {
     fn launch(exe: &Path, url: &str) -> Browser {
+        // One profile per browser: the two tests run at once in this process, and a shared
+        // profile let one read the other's DevToolsActivePort, then lose that browser when
+        // the other test closed it (the devtools-target timeout seen now and then).
+        static LAUNCHED: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+        let n = LAUNCHED.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
         let profile =
-            std::env::temp_dir().join(format!("teachcell-chromium-{}", std::process::id()));
+            std::env::temp_dir().join(format!("teachcell-chromium-{}-{n}", std::process::id()));
         let _ = std::fs::remove_dir_all(&profile);
         std::fs::create_dir_all(&profile).unwrap();
         let child = Command::new(exe)
