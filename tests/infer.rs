@@ -355,6 +355,33 @@ fn a_ring_beside_a_slot_is_not_put_on_it() {
     assert_eq!(trial, (true, 1.0));
 }
 
+/// The second kit's k2_mixed at N3, seed 3203: a slab lies on the table 120 mm from two
+/// stacked blocks, observed tilted by 7°. Measured midway between the parts, its top
+/// looked about as near to flush with the blocks' joint, 14 mm higher, as its underside
+/// to the table: the tilt, carried over the lever, hid the height. Taking the flush face
+/// lifted the slab 14 mm off the table, against its observation. The refit that takes a
+/// relation now shows what it costs the part's observation, and the slab stays on the
+/// table.
+#[test]
+fn a_tilted_slab_far_from_a_stack_is_not_lifted_level_with_it() {
+    let cat = kit2();
+    let tasks = kit2_tasks(&cat).unwrap();
+    let task = tasks.iter().find(|t| t.name == "k2_mixed").unwrap();
+    let s = observe(&task.scene, 3.0, 3.0, 3203);
+    let p = Problem::new(&cat, &s);
+    let o = run(
+        &p,
+        Method::Ag(Prior::ExactPair),
+        &Options::default(),
+        &mut CompatCache::new(),
+    );
+    let slab = s.parts.iter().position(|q| q.id == "slab_1").unwrap();
+    let truth = s.parts[slab].truth.unwrap();
+    let dz = o.poses[slab].translation.vector.z - truth.translation.vector.z;
+    assert!(o.converged);
+    assert!(dz.abs() < 1e-6, "slab {dz:.2} mm off its height");
+}
+
 /// The second kit's k2_ringed_bridge at N3, seed 2200: the pin through the ring is taken
 /// with its collar on the slab, 3 mm low, sunk into the ring. The search's hypothesis pins
 /// the collar on the ring's top face; the classification then judged the pin's other

@@ -288,7 +288,7 @@ pub(super) fn enter_part(
             }
         }
         mine = still_open;
-        let Some((c, _)) = best else { break };
+        let Some((c, gain)) = best else { break };
         taken.push(c);
         on[c] = true;
         let rels: Vec<Candidate> = taken.iter().map(|&t| graph.candidates[t]).collect();
@@ -305,6 +305,19 @@ pub(super) fn enter_part(
         }
         let mut xs = x.to_vec();
         m_step(&local, &mut xs, &rels, opts.sigma_rel, 30);
+        // The refit shows what the relation costs the part's observation; one that costs
+        // more than its gain is worth is not taken (`refitted_gain`).
+        let r = &graph.candidates[c];
+        let j = if r.a == k { r.b } else { r.a };
+        let wj = world[j].as_ref().expect("active part");
+        let moved =
+            p.obs_residual(k, &xs[k]).0.norm_squared() - p.obs_residual(k, &x[k]).0.norm_squared();
+        if refitted_gain(r, k, (&wk, &nk), (wj, &others[j]), gain, moved) <= 0.0 {
+            taken.pop();
+            on[c] = false;
+            mine.retain(|&d| d != c);
+            continue;
+        }
         fitted = cons;
         x[k] = xs[k];
         info = information(p, k);
@@ -315,6 +328,43 @@ pub(super) fn enter_part(
             info += relation_information(&rows, r.a == k, &factors[other], opts.sigma_rel);
         }
     }
+}
+
+/// A candidate's gain once part k has been refitted to take it, the others held.
+///
+/// The gain is judged from errors linearised at the current poses. Where a part is
+/// observed tilted, an offset measured between two parts far apart mostly reflects the
+/// tilt. A slab lying on the table, tilted 7° at 3 mm of noise, can then look as near to
+/// flush with a block's top 14 mm above as to resting on the table. The refit shows what
+/// taking the relation costs the part's observation. Where that cost exceeds the
+/// prediction, the predicted penalty (judged with both parts' noise) is scaled up by the
+/// same ratio.
+fn refitted_gain(
+    r: &Candidate,
+    k: usize,
+    (wk, nk): (&WorldFeatures, &PartNoise),
+    (wj, nj): (&WorldFeatures, &PartNoise),
+    gain: f64,
+    moved: f64,
+) -> f64 {
+    let fixed = PartNoise::fixed();
+    let (wa, wb) = if r.a == k { (wk, wj) } else { (wj, wk) };
+    let e = pair_errors(wa, wb, r.pair);
+    let judged = |n_k: &PartNoise, n_j: &PartNoise| {
+        let n = if r.a == k {
+            e.normalised(wa, n_k, wb, n_j, r.kind())
+        } else {
+            e.normalised(wa, n_j, wb, n_k, r.kind())
+        };
+        n.angle2 + n.offset2
+    };
+    // What the refit of k alone should have cost its observation, were the errors linear.
+    let predicted = judged(nk, &fixed);
+    if predicted <= 1e-9 {
+        return gain;
+    }
+    let ratio = moved / predicted;
+    gain - 0.5 * judged(nk, nj) * (ratio - 1.0).max(0.0)
 }
 
 /// One CEM round: classification, then (if it changed anything) the M-step and the
