@@ -78,9 +78,13 @@ pub(super) fn gain_of(
 ) -> f64 {
     let n = e.normalised(wa, na, wb, nb, kind);
     let (a2, o2, vo) = (n.angle2, n.offset2, n.offset_var);
+    // The free dimensions only choose the gate's quantile. Within the smallest quantile the
+    // gate passes, beyond the largest it fails, whichever it is; a failing candidate's
+    // gain is negative either way, and only positive gains are chosen.
+    let undecided = a2 + o2 >= chi2_999(1) && a2 + o2 <= chi2_999(4);
     let free_dims = match held {
-        Some((ha, hb)) => e.normalised(wa, ha, wb, hb, kind).free_dims,
-        None => n.free_dims,
+        Some((ha, hb)) if undecided => e.normalised(wa, ha, wb, hb, kind).free_dims,
+        _ => n.free_dims,
     };
     let log_odds = if opts.offset_spread {
         // A plane's offset is a distance along its normal, an axis's a point in the plane
