@@ -355,6 +355,34 @@ fn a_ring_beside_a_slot_is_not_put_on_it() {
     assert_eq!(trial, (true, 1.0));
 }
 
+/// A part is let go of on what is already there, so a part added later cannot be what
+/// holds an earlier one up. t5 at N3, seed 3204: the upper washer was taken resting on the
+/// head of the screw put through it afterwards, the head under the washer. The second
+/// kit's k2_ringed_bridge at N3, seed 2204: the slab was taken lying on the ring laid on
+/// it afterwards. Support now counts only from parts placed before, and both are found
+/// as they were built.
+#[test]
+fn a_part_placed_later_holds_nothing_up() {
+    let trial = ag_trial(
+        &kit(),
+        &paper_tasks(&kit()).unwrap(),
+        "t5_washer_trap",
+        3.0,
+        3204,
+        &Options::default(),
+    );
+    assert_eq!(trial, (true, 1.0));
+    let trial = ag_trial(
+        &kit2(),
+        &kit2_tasks(&kit2()).unwrap(),
+        "k2_ringed_bridge",
+        3.0,
+        2204,
+        &Options::default(),
+    );
+    assert_eq!(trial, (true, 1.0));
+}
+
 /// The second kit's k2_mixed at N3, seed 3203: a slab lies on the table 120 mm from two
 /// stacked blocks, observed tilted by 7°. Measured midway between the parts, its top
 /// looked about as near to flush with the blocks' joint, 14 mm higher, as its underside

@@ -22,10 +22,11 @@
 //! Gravity too (formats.md: world z is up against it): a part the demonstrator let go of
 //! rests on something. A washer whose top was taken flush with a neighbouring screw head,
 //! 2 mm above the slat it lies on, floats; so does anything held only by faces beside it.
-//! A part is supported when one of its faces points down against another part's face
-//! (a coplanar relation, normals opposed) and the two solids meet there (faces level with
-//! each other at two ends of a slat hold nothing up), or when it is held on a horizontal
-//! axis (a shaft across a hole). An unsupported part counts as `UNSUPPORTED_MM` of
+//! A part is supported when one of its faces points down against the face of a part placed
+//! before it (a coplanar relation, normals opposed; formats.md §2 lists the parts in the
+//! order they were added, and a part is let go of on what is already there) and the two
+//! solids meet there (faces level with each other at two ends of a slat hold nothing up),
+//! or when it is held on a horizontal axis (a shaft across a hole). An unsupported part counts as `UNSUPPORTED_MM` of
 //! sinking, and its hypotheses are the candidates that would set a downward face of it on
 //! another part.
 
@@ -256,10 +257,21 @@ pub fn unsupported(p: &Problem, x: &[Pose], rels: &[Candidate]) -> Vec<usize> {
                 // Faces in one plane hold a part up only where the solids meet: a cube's
                 // bottom level with a washer's top at the other end of the slat rests on
                 // nothing.
-                if rests_on(p, x, c.a, c.pair.fa, c.b, c.pair.fb) && !held[c.a] && touch(c.a, c.b) {
+                // And only a part that was there first: a part is let go of on what is
+                // already on the table, so a later part under it holds nothing up.
+                let before = |i: usize, j: usize| p.var[j].is_none() || j < i;
+                if rests_on(p, x, c.a, c.pair.fa, c.b, c.pair.fb)
+                    && !held[c.a]
+                    && before(c.a, c.b)
+                    && touch(c.a, c.b)
+                {
                     held[c.a] = true;
                 }
-                if rests_on(p, x, c.b, c.pair.fb, c.a, c.pair.fa) && !held[c.b] && touch(c.a, c.b) {
+                if rests_on(p, x, c.b, c.pair.fb, c.a, c.pair.fa)
+                    && !held[c.b]
+                    && before(c.b, c.a)
+                    && touch(c.a, c.b)
+                {
                     held[c.b] = true;
                 }
             }
