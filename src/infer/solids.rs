@@ -26,9 +26,9 @@
 //! before it (a coplanar relation, normals opposed; formats.md §2 lists the parts in the
 //! order they were added, and a part is let go of on what is already there) and the two
 //! solids meet there (faces level with each other at two ends of a slat hold nothing up),
-//! or when it is held on a horizontal axis (a shaft across a hole). An unsupported part counts as `UNSUPPORTED_MM` of
-//! sinking, and its hypotheses are the candidates that would set a downward face of it on
-//! another part.
+//! or when it is held on a horizontal axis (a shaft across a hole). An unsupported part
+//! counts as `UNSUPPORTED_MM` of sinking, and its hypotheses are the candidates that would
+//! set a downward face of it on another part.
 
 use super::cem::{chosen, enter_part, relieve, settle, CemOutcome};
 use super::{finish_ag, Options, Outcome, Prior, Problem};
