@@ -537,12 +537,17 @@ fn reload(loaded: &mut Loaded, path: &Path, env: &Env) -> Response {
             let moved = new.cfg.state_dir != loaded.cfg.state_dir
                 || new.cfg.runtime_dir != loaded.cfg.runtime_dir;
             *loaded = new;
+            // The station, the camera thread and the live view were built from the
+            // catalogue, the fixed parts and the classifier at start, and keep them.
+            let applies = "the cell (planning, controller address), the finish trigger and the \
+                           archive's size apply now; the catalogue, fixed parts, camera, \
+                           classifier, controller retries and live view at the next start";
             if moved {
-                Response::ok("configuration reloaded; new state or runtime directories take effect at the next start")
+                Response::ok(format!(
+                    "configuration reloaded; {applies}, as do new state or runtime directories"
+                ))
             } else {
-                Response::ok(
-                    "configuration reloaded; a new catalogue applies from the next demonstration",
-                )
+                Response::ok(format!("configuration reloaded; {applies}"))
             }
         }
         Err(e) => Response::err(format!("configuration rejected, the old one stays: {e}")),
