@@ -11,9 +11,9 @@ use teachcell::eval::metrics::f_measure;
 use teachcell::eval::noise::observe;
 use teachcell::eval::paper::truth_relations;
 use teachcell::eval::tasks::{kit2_tasks, paper_tasks, Task};
-use teachcell::graph::CompatCache;
+use teachcell::graph::{Candidate, CompatCache};
 use teachcell::infer::{
-    refine, run, sinking, spanning, unsupported, Method, Options, Prior, Problem, EXACT_MM,
+    refine, run, sinking, spanning, unsupported, Method, Options, Outcome, Prior, Problem, EXACT_MM,
 };
 use teachcell::scene::{parse_result, write_scene, Scene, ScenePart};
 
@@ -256,16 +256,16 @@ fn answers_with_solids_sinking_or_floating_are_mended() {
     }
 }
 
-/// One trial of AG on the task `name` of `tasks`, observed at `sigma` (mm and degrees) with
-/// `seed`: whether it converged, and its F against the true relations.
-fn ag_trial(
+/// One run of AG on the task `name` of `tasks`, observed at `sigma` (mm and degrees) with
+/// `seed`: the observed scene, its true relations and AG's outcome.
+fn ag_run(
     cat: &Catalog,
     tasks: &[Task],
     name: &str,
     sigma: f64,
     seed: u64,
     opts: &Options,
-) -> (bool, f64) {
+) -> (Scene, Vec<Candidate>, Outcome) {
     let task = tasks.iter().find(|t| t.name == name).unwrap();
     let s = observe(&task.scene, sigma, sigma, seed);
     let p = Problem::new(cat, &s);
@@ -276,6 +276,19 @@ fn ag_trial(
         opts,
         &mut CompatCache::new(),
     );
+    (s, truth, o)
+}
+
+/// `ag_run`'s trial: whether it converged, and its F against the true relations.
+fn ag_trial(
+    cat: &Catalog,
+    tasks: &[Task],
+    name: &str,
+    sigma: f64,
+    seed: u64,
+    opts: &Options,
+) -> (bool, f64) {
+    let (_, truth, o) = ag_run(cat, tasks, name, sigma, seed, opts);
     (o.converged, f_measure(&o.relations, &truth).0)
 }
 
@@ -394,15 +407,7 @@ fn a_part_placed_later_holds_nothing_up() {
 fn a_tilted_slab_far_from_a_stack_is_not_lifted_level_with_it() {
     let cat = kit2();
     let tasks = kit2_tasks(&cat).unwrap();
-    let task = tasks.iter().find(|t| t.name == "k2_mixed").unwrap();
-    let s = observe(&task.scene, 3.0, 3.0, 3203);
-    let p = Problem::new(&cat, &s);
-    let o = run(
-        &p,
-        Method::Ag(Prior::ExactPair),
-        &Options::default(),
-        &mut CompatCache::new(),
-    );
+    let (s, _, o) = ag_run(&cat, &tasks, "k2_mixed", 3.0, 3203, &Options::default());
     let slab = s.parts.iter().position(|q| q.id == "slab_1").unwrap();
     let truth = s.parts[slab].truth.unwrap();
     let dz = o.poses[slab].translation.vector.z - truth.translation.vector.z;
