@@ -376,24 +376,18 @@ fn a_ring_beside_a_slot_is_not_put_on_it() {
 /// as they were built.
 #[test]
 fn a_part_placed_later_holds_nothing_up() {
-    let trial = ag_trial(
-        &kit(),
-        &paper_tasks(&kit()).unwrap(),
-        "t5_washer_trap",
-        3.0,
-        3204,
-        &Options::default(),
-    );
-    assert_eq!(trial, (true, 1.0));
-    let trial = ag_trial(
-        &kit2(),
-        &kit2_tasks(&kit2()).unwrap(),
-        "k2_ringed_bridge",
-        3.0,
-        2204,
-        &Options::default(),
-    );
-    assert_eq!(trial, (true, 1.0));
+    for (cat, tasks, name, seed) in [
+        (kit(), paper_tasks(&kit()).unwrap(), "t5_washer_trap", 3204),
+        (
+            kit2(),
+            kit2_tasks(&kit2()).unwrap(),
+            "k2_ringed_bridge",
+            2204,
+        ),
+    ] {
+        let trial = ag_trial(&cat, &tasks, name, 3.0, seed, &Options::default());
+        assert_eq!(trial, (true, 1.0), "{name} {seed}");
+    }
 }
 
 /// The second kit's k2_mixed at N3, seed 3203: a slab lies on the table 120 mm from two

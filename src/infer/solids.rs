@@ -251,15 +251,15 @@ pub fn unsupported(p: &Problem, x: &[Pose], rels: &[Candidate]) -> Vec<usize> {
         sa.iter()
             .any(|s| sb.iter().any(|t| touching(s, t, CONTACT_MM)))
     };
+    // Part j was there when part i was let go of: a later part under it holds nothing up.
+    let before = |i: usize, j: usize| p.var[j].is_none() || j < i;
     for c in rels {
         match c.kind() {
             RelationKind::Coplanar => {
                 // Faces in one plane hold a part up only where the solids meet: a cube's
                 // bottom level with a washer's top at the other end of the slat rests on
                 // nothing.
-                // And only a part that was there first: a part is let go of on what is
-                // already on the table, so a later part under it holds nothing up.
-                let before = |i: usize, j: usize| p.var[j].is_none() || j < i;
+                // And only a part that was there first (`before`).
                 if rests_on(p, x, c.a, c.pair.fa, c.b, c.pair.fb)
                     && !held[c.a]
                     && before(c.a, c.b)
