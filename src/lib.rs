@@ -7,6 +7,7 @@ pub mod camsim;
 pub mod catalog;
 pub mod cell;
 pub mod controller;
+pub mod convert;
 pub mod daemon;
 pub mod eval;
 pub mod frames;

@@ -177,9 +177,9 @@ fn bad_urdfs_are_clear_errors() {
 
 mod collision {
     use super::*;
-    use teachcell::arm::collision::{CellCollider, GripperGeometry, HeldPart, PlacedPart, Solid};
-    use teachcell::arm::SolidKind;
+    use teachcell::arm::collision::{CellCollider, GripperGeometry, HeldPart, PlacedPart};
     use teachcell::catalog::parse_catalog;
+    use teachcell::geometry::solid::{Solid, SolidKind};
 
     fn gripper() -> GripperGeometry {
         GripperGeometry {

@@ -7,8 +7,8 @@
 //! 0..90°, −1 for −90..0°, ...); cfx packs three choices, 0..7, as
 //! 4·(wrist centre behind axis 1) + 2·(wrist centre behind the lower arm) + (axis 5 < 0).
 
-use super::convert;
 use super::Robot;
+use crate::convert;
 use crate::geometry::Pose;
 use nalgebra::Point3;
 use rs_opw_kinematics::kinematic_traits::Kinematics;

@@ -1,8 +1,9 @@
 //! The robot model read from a URDF: the serial chain of six revolute joints (fixed joints
 //! folded into their neighbours), limits, speeds and per-link collision solids.
 
-use super::convert;
 use super::ArmError;
+use crate::convert;
+use crate::geometry::solid::SolidKind;
 use crate::geometry::Pose;
 use nalgebra::{Unit, UnitQuaternion, Vector3};
 use rs_opw_kinematics::kinematics_impl::OPWKinematics;
@@ -11,27 +12,6 @@ use rs_opw_kinematics::parameters::opw_kinematics::Parameters;
 /// The URDF this crate ships: the IRB 120-3/0.58.
 pub const IRB120_URDF: &str = include_str!("../../robots/irb120_3_58.urdf");
 const IRB120_FILE: &str = "robots/irb120_3_58.urdf";
-
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum SolidKind {
-    /// Half extents, mm.
-    Box {
-        half: Vector3<f64>,
-    },
-    /// Axis along the solid's z, centred.
-    Cylinder {
-        radius: f64,
-        half_length: f64,
-    },
-    /// Axis along z, `half_length` of the straight part, centred.
-    Capsule {
-        radius: f64,
-        half_length: f64,
-    },
-    Sphere {
-        radius: f64,
-    },
-}
 
 /// One collision solid of a link, in the link's frame.
 #[derive(Debug, Clone)]

@@ -8,9 +8,10 @@ mod parse;
 
 pub use parse::{parse_cell, CellError, CELL_FORMAT};
 
-use crate::arm::collision::{CellCollider, GripperGeometry, PlacedPart, Solid};
-use crate::arm::{Robot, SolidKind};
+use crate::arm::collision::{CellCollider, GripperGeometry, PlacedPart};
+use crate::arm::Robot;
 use crate::catalog::Catalog;
+use crate::geometry::solid::{Solid, SolidKind};
 use crate::geometry::Pose;
 use crate::geometry::RelationKind;
 use crate::plan::Speed;

@@ -8,6 +8,7 @@
 pub mod collision;
 mod residual;
 mod se3;
+pub mod solid;
 
 pub use residual::*;
 pub use se3::*;

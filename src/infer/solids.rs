@@ -32,7 +32,7 @@
 
 use super::cem::{chosen, enter_part, relieve, settle, CemOutcome};
 use super::{finish_ag, Options, Outcome, Prior, Problem};
-use crate::arm::collision::{part_solids, penetration, touching, Solid, CONTACT_MM};
+use crate::geometry::solid::{part_solids, penetration, touching, Solid, CONTACT_MM};
 use crate::geometry::{Pose, RelationKind};
 use crate::graph::contact::shafts;
 use crate::graph::Candidate;

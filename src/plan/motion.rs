@@ -288,8 +288,8 @@ impl Mover<'_> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::arm::collision::{GripperGeometry, Solid};
-    use crate::arm::SolidKind;
+    use crate::arm::collision::GripperGeometry;
+    use crate::geometry::solid::{Solid, SolidKind};
     use nalgebra::{Translation3, UnitQuaternion, Vector3};
 
     fn setup() -> (Robot, CellCollider) {
