@@ -83,14 +83,28 @@ fn main() {
                 // The observations' χ² at AG's answer and at eq. 10 with the true
                 // relations: where AG's is lower, the observations alone prefer it.
                 let limit = refine(&p, &p.obs, &spanning(&p, &truth), 50);
+                let lsc = score(&s, &limit.poses, &truth, &truth);
+                // The part whose translation is furthest from the limit's, and by how much
+                // (mm²): what keeps err_trans above the limit's.
+                let (worst, worst_d2) = (0..s.parts.len())
+                    .map(|i| {
+                        let t = s.parts[i].truth.unwrap_or(s.parts[i].world_from_part);
+                        let d =
+                            |x: &Pose| (x.translation.vector - t.translation.vector).norm_squared();
+                        (i, d(&o.poses[i]) - d(&limit.poses[i]))
+                    })
+                    .fold((0, f64::MIN), |a, b| if b.1 > a.1 { b } else { a });
                 println!(
-                    "{} N{} seed {seed}: F {:.3} et {:.2} er {:.3} (limit {:.3}) chi2 ag {:.1} truth {:.1} truth-sinks {} sinks [{}]",
+                    "{} N{} seed {seed}: F {:.3} et {:.2} (limit {:.2}; most {} {:+.1}) er {:.3} (limit {:.3}) chi2 ag {:.1} truth {:.1} truth-sinks {} sinks [{}]",
                     task.name,
                     li + 1,
                     sc.f,
                     sc.err_trans,
+                    lsc.err_trans,
+                    s.parts[worst].id,
+                    worst_d2,
                     sc.err_rot,
-                    score(&s, &limit.poses, &truth, &truth).err_rot,
+                    lsc.err_rot,
                     p.obs_cost(&o.poses),
                     p.obs_cost(&limit.poses),
                     t_sink.len(),

@@ -11,6 +11,7 @@ use teachcell::eval::metrics::f_measure;
 use teachcell::eval::noise::observe;
 use teachcell::eval::paper::truth_relations;
 use teachcell::eval::tasks::{kit2_tasks, paper_tasks, Task};
+use teachcell::geometry::RelationKind;
 use teachcell::graph::{Candidate, CompatCache};
 use teachcell::infer::{
     refine, run, sinking, spanning, unsupported, Method, Options, Outcome, Prior, Problem, EXACT_MM,
@@ -407,6 +408,34 @@ fn a_tilted_slab_far_from_a_stack_is_not_lifted_level_with_it() {
     let dz = o.poses[slab].translation.vector.z - truth.translation.vector.z;
     assert!(o.converged);
     assert!(dz.abs() < 1e-6, "slab {dz:.2} mm off its height");
+}
+
+/// t6 at N4: the third cube stands free on the plate, 15 mm from the nearest holes of its
+/// 30 mm grid. At 4 mm of noise every place on the plate is within the gate of some hole,
+/// and the cube was taken onto one in four trials of five. A plate's hole is one of 81
+/// places the cube could have been put (or none), and the angle of axes that are all
+/// parallel tells none of them apart (`infer::gain::gain_of`), so the cube now stays where
+/// it was seen and every relation of these trials is right.
+#[test]
+fn a_cube_left_free_on_the_plate_is_not_taken_onto_a_hole_nearby() {
+    let cat = kit();
+    let tasks = paper_tasks(&cat).unwrap();
+    for seed in [4300, 4302, 4304] {
+        let (s, truth, o) = ag_run(&cat, &tasks, "t6_side_bolt", 4.0, seed, &Options::default());
+        let id = |name: &str| s.parts.iter().position(|q| q.id == name).unwrap();
+        let (cube, plate) = (id("cube_3"), id("plate"));
+        let on_plate_hole = o.relations.iter().any(|c| {
+            c.kind() == RelationKind::Colinear
+                && [c.a, c.b].contains(&cube)
+                && [c.a, c.b].contains(&plate)
+        });
+        assert!(
+            !on_plate_hole,
+            "seed {seed}: cube_3 taken onto a plate hole"
+        );
+        assert!(o.converged, "seed {seed}");
+        assert_eq!(f_measure(&o.relations, &truth).0, 1.0, "seed {seed}");
+    }
 }
 
 /// The second kit's k2_ringed_bridge at N3, seed 2200: the pin through the ring is taken

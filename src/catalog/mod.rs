@@ -17,12 +17,20 @@ pub struct Catalog {
     /// largest dimension of any part — the base, where there is one, which bounds the
     /// scene (`infer::gain`).
     pub spread_mm: f64,
+    /// Per type, per axis: how many of the type's axes are parallel to it, itself
+    /// included — the places on that part another could have been put on the same
+    /// footing (a base plate's grid of holes; `infer::gain`).
+    pub axis_copies: Vec<Vec<usize>>,
 }
 
 impl Catalog {
     pub fn new(types: Vec<PartType>) -> Catalog {
-        let spread_mm = spread_mm(&types);
-        Catalog { types, spread_mm }
+        let axis_copies = types.iter().map(axis_copies).collect();
+        Catalog {
+            spread_mm: spread_mm(&types),
+            types,
+            axis_copies,
+        }
     }
 
     /// Index of a part type by its name.
@@ -97,6 +105,22 @@ pub struct Grasp {
 pub struct Symmetry {
     pub axis: Unit<Vector3<f64>>,
     pub order: u32,
+}
+
+/// Axes count as parallel within this cosine (0.08°): the catalogue's holes are parallel
+/// by construction, so this only absorbs rounding in the file.
+const PARALLEL_COS: f64 = 0.999_999;
+
+fn axis_copies(t: &PartType) -> Vec<usize> {
+    t.axes
+        .iter()
+        .map(|a| {
+            t.axes
+                .iter()
+                .filter(|b| a.direction.dot(&b.direction).abs() > PARALLEL_COS)
+                .count()
+        })
+        .collect()
 }
 
 /// The largest dimension of any solid, or side of the box around any part's feature

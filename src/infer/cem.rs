@@ -260,7 +260,8 @@ pub(super) fn enter_part(
         let nk = PartNoise {
             cov: info.try_inverse().unwrap_or_else(Matrix6::zeros),
         };
-        let mut best: Option<(usize, f64)> = None;
+        // The candidate with the most evidence, and its decision.
+        let mut best: Option<(usize, f64, f64)> = None;
         let mut still_open = Vec::with_capacity(mine.len());
         for &c in &mine {
             if taken.contains(&c)
@@ -277,22 +278,32 @@ pub(super) fn enter_part(
                 (wj, &others[j], &wk, &nk)
             };
             let e = pair_errors(wa, wb, cand.pair);
-            let gain = gain_of(p, &e, wa, na, wb, nb, cand.kind(), None, opts);
-            if gain > 0.0 && best.is_none_or(|b| gain > b.1) {
-                best = Some((c, gain));
+            let gain = gain_of(p, &e, wa, na, wb, nb, cand, None, opts);
+            if gain.evidence > 0.0 && best.is_none_or(|b| gain.evidence > b.1) {
+                best = Some((c, gain.evidence, gain.decision));
             }
             // Each relation taken only sharpens the part, so a candidate far outside its
             // deviation now will not come back within it: stop judging it.
-            if gain > -tau(opts, cand.kind()) {
+            if gain.evidence > -tau(opts, cand.kind()) {
                 still_open.push(c);
             }
         }
         mine = still_open;
-        let Some((c, gain)) = best else { break };
+        let Some((c, _, gain)) = best else { break };
         taken.push(c);
         on[c] = true;
         let rels: Vec<Candidate> = taken.iter().map(|&t| graph.candidates[t]).collect();
         let cons = super::classes::spanning(&local, &rels);
+        if cons == fitted && gain <= 0.0 {
+            // Implied for this part by the relations it has taken, but only with the
+            // other parts where they stand now, and not worth its prior (`gain_of`): a
+            // cube taken coaxial with a free cube below is not also on the plate hole
+            // nearest that cube, which would carry both onto it.
+            taken.pop();
+            on[c] = false;
+            mine.retain(|&d| d != c);
+            continue;
+        }
         if cons == fitted {
             // The pose stays where the same constraints put it, so only the new relation's
             // information is new.

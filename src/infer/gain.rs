@@ -5,9 +5,11 @@
 //! paper's is ½(τ − d²), d² the squared normalised error (angle and offset against the
 //! deviation predicted from the two parts' current pose uncertainty) and τ the χ² quantile
 //! of its degrees of freedom; ours keeps that test as the gate and weighs a relation that
-//! passes it by a likelihood ratio for its offset (`gain_of`). The pose uncertainty is the observation's, shrunk by the
-//! relations currently chosen — except those of the same part pair, so a relation is never
-//! judged by the certainty it lent itself.
+//! passes it by a likelihood ratio for its offset (`gain_of`), and an axis of which a part
+//! has many parallel copies (a plate's grid of holes) by a prior of one in that many. The
+//! pose uncertainty is the observation's, shrunk by the relations currently chosen —
+//! except those of the same part pair, so a relation is never judged by the certainty it
+//! lent itself.
 
 use super::problem::Problem;
 use super::Options;
@@ -45,6 +47,16 @@ pub fn tau(opts: &Options, kind: RelationKind) -> f64 {
     }
 }
 
+/// A candidate's gain two ways (`gain_of`): the observations' log-odds alone, and with
+/// the prior of a part that has many places for the other.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Gain {
+    /// The observations' log-odds: what orders a part's relations at admission.
+    pub evidence: f64,
+    /// What decides whether the relation holds, at admission and in the rounds.
+    pub decision: f64,
+}
+
 /// A candidate's gain: the log-odds of its holding against not, from its angle and
 /// offset errors `e` against their predicted variances.
 ///
@@ -64,6 +76,18 @@ pub fn tau(opts: &Options, kind: RelationKind) -> f64 {
 /// noise to count them with, when it is not the noise judged with: the classification
 /// judges a candidate without its pair's chosen relations, but what those relations hold
 /// is not free).
+///
+/// Where one of the two parts has n axes parallel to its axis in the pair (a base plate's
+/// grid of holes: n = 81 on our kit), the other part could have been put on any of the n,
+/// or on none of them and flat between them. The decision then takes prior log-odds −ln n
+/// for this one, and no angle share: the axes of all n are parallel, and so is a part's
+/// axis lying anywhere flat on the plate, so the angle tells none of them from another or
+/// from none. Without it, a cube left free on the plate at N3–N4 was taken onto a hole
+/// 10–15 mm from where it was seen in most trials: every place on a 30 mm grid is within
+/// the gate of some hole, and the angle share alone outweighed the offset's evidence.
+/// The order in which a part takes its relations stays with the evidence: ordered by the
+/// decision, a cube among neighbours took its flush faces before its plate hole and then
+/// judged the hole at a variance those faces had sharpened, and lost it.
 #[allow(clippy::too_many_arguments)]
 pub(super) fn gain_of(
     p: &Problem,
@@ -72,10 +96,11 @@ pub(super) fn gain_of(
     na: &PartNoise,
     wb: &WorldFeatures,
     nb: &PartNoise,
-    kind: RelationKind,
+    c: &Candidate,
     held: Option<(&PartNoise, &PartNoise)>,
     opts: &Options,
-) -> f64 {
+) -> Gain {
+    let kind = c.kind();
     let n = e.normalised(wa, na, wb, nb, kind);
     let (a2, o2, vo) = (n.angle2, n.offset2, n.offset_var);
     // The free dimensions only choose the gate's quantile. Within the smallest quantile the
@@ -86,7 +111,7 @@ pub(super) fn gain_of(
         Some((ha, hb)) if undecided => e.normalised(wa, ha, wb, hb, kind).free_dims,
         _ => n.free_dims,
     };
-    let log_odds = if opts.offset_spread {
+    let (evidence, decision) = if opts.offset_spread {
         // A plane's offset is a distance along its normal, an axis's a point in the plane
         // across it.
         let dof = match kind {
@@ -97,18 +122,35 @@ pub(super) fn gain_of(
         // faces are flush already has its axes parallel, and a test at 4 dof would let
         // the offset alone stray to 18.5 where 2 dof allow 13.8.
         let paper = 0.5 * (chi2_999(free_dims) - a2 - o2);
-        let likelihood = 0.5 * (opts.tau_angle - a2)
-            + dof * (p.catalog.spread_mm.ln() - 0.5 * (std::f64::consts::TAU * vo).ln())
-            - 0.5 * o2;
-        if paper > 0.0 {
-            likelihood
+        let angle = 0.5 * (opts.tau_angle - a2);
+        let offset =
+            dof * (p.catalog.spread_mm.ln() - 0.5 * (std::f64::consts::TAU * vo).ln()) - 0.5 * o2;
+        let copies = copies(p, c);
+        let decision = if copies > 1 {
+            offset - (copies as f64).ln()
         } else {
-            paper.min(likelihood)
-        }
+            angle + offset
+        };
+        let gated = |l: f64| if paper > 0.0 { l } else { paper.min(l) };
+        (gated(angle + offset), gated(decision))
     } else {
-        0.5 * (tau(opts, kind) - a2 - o2)
+        let paper = 0.5 * (tau(opts, kind) - a2 - o2);
+        (paper, paper)
     };
-    log_odds + opts.prior_log_odds
+    Gain {
+        evidence: evidence + opts.prior_log_odds,
+        decision: decision + opts.prior_log_odds,
+    }
+}
+
+/// For an axis pair, the larger of the two parts' counts of axes parallel to theirs in
+/// the pair (`Catalog::axis_copies`); 1 for planes.
+fn copies(p: &Problem, c: &Candidate) -> usize {
+    if c.kind() != RelationKind::Colinear {
+        return 1;
+    }
+    let of = |i: usize, f: usize| p.catalog.axis_copies[p.scene.parts[i].type_index][f];
+    of(c.a, c.pair.fa).max(of(c.b, c.pair.fb))
 }
 
 /// The χ² quantile at 1 − 10⁻³ for `dof` degrees of freedom (1 to 4; none free is judged
@@ -263,17 +305,7 @@ pub fn gains(
                 None => None,
             };
             let held_ref = held.as_ref().map(|(a, b)| (a, b));
-            out[k] = gain_of(
-                p,
-                &e,
-                &world[c.a],
-                &na,
-                &world[c.b],
-                &nb,
-                c.kind(),
-                held_ref,
-                opts,
-            );
+            out[k] = gain_of(p, &e, &world[c.a], &na, &world[c.b], &nb, c, held_ref, opts).decision;
         }
     }
     out

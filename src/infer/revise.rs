@@ -68,7 +68,7 @@ pub(super) fn revise(
             (&wj, &nj, &wk, &nk)
         };
         let e = pair_errors(wa, wb, cand.pair);
-        let gain = gain_of(p, &e, wa, na, wb, nb, cand.kind(), None, opts);
+        let gain = gain_of(p, &e, wa, na, wb, nb, cand, None, opts).decision;
         if gain > 0.0 {
             near.push((c, gain));
         }
