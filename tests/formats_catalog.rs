@@ -342,3 +342,22 @@ fn toml_byte() -> impl Strategy<Value = u8> {
         1 => any::<u8>(),
     ]
 }
+
+/// The inference weighs a relation to one of a part's parallel axes by a prior of one in
+/// their number (`infer::gain`), so the count is read off the catalogue: every hole of the
+/// plate's grid, each slat hole among its slat's, and a cube's three holes each alone.
+#[test]
+fn parallel_axes_are_counted_per_type() {
+    let file = concat!(env!("CARGO_MANIFEST_DIR"), "/config/parts.toml");
+    let cat = parse_catalog(&std::fs::read_to_string(file).unwrap(), file).unwrap();
+    let copies = |ty: &str| {
+        let t = cat.type_index(ty).unwrap();
+        assert_eq!(cat.axis_copies[t].len(), cat.types[t].axes.len());
+        cat.axis_copies[t].clone()
+    };
+    let plate = copies("baseplate");
+    assert!(plate.len() > 50 && plate.iter().all(|&n| n == plate.len()));
+    assert_eq!(copies("cube"), vec![1, 1, 1]);
+    assert!(copies("stick3").iter().all(|&n| n == 3));
+    assert!(copies("stick5").iter().all(|&n| n == 5));
+}
