@@ -294,17 +294,17 @@ pub(super) fn enter_part(
         on[c] = true;
         let rels: Vec<Candidate> = taken.iter().map(|&t| graph.candidates[t]).collect();
         let cons = super::classes::spanning(&local, &rels);
-        if cons == fitted && gain <= 0.0 {
-            // Implied for this part by the relations it has taken, but only with the
-            // other parts where they stand now, and not worth its prior (`gain_of`): a
-            // cube taken coaxial with a free cube below is not also on the plate hole
-            // nearest that cube, which would carry both onto it.
-            taken.pop();
-            on[c] = false;
-            mine.retain(|&d| d != c);
-            continue;
-        }
         if cons == fitted {
+            if gain <= 0.0 {
+                // Implied for this part by the relations it has taken, but only with the
+                // other parts where they stand now, and not worth its prior (`gain_of`):
+                // a cube taken coaxial with a free cube below is not also on the plate
+                // hole nearest that cube, which would carry both onto it.
+                taken.pop();
+                on[c] = false;
+                mine.retain(|&d| d != c);
+                continue;
+            }
             // The pose stays where the same constraints put it, so only the new relation's
             // information is new.
             let r = &graph.candidates[c];
