@@ -84,8 +84,8 @@ fn main() {
                 // relations: where AG's is lower, the observations alone prefer it.
                 let limit = refine(&p, &p.obs, &spanning(&p, &truth), 50);
                 let lsc = score(&s, &limit.poses, &truth, &truth);
-                // The part whose translation is furthest from the limit's, and by how much
-                // (mm²): what keeps err_trans above the limit's.
+                // The part whose squared translation error exceeds its error at the limit by
+                // the most, and by how much (mm²): what keeps err_trans above the limit's.
                 let (worst, worst_d2) = (0..s.parts.len())
                     .map(|i| {
                         let t = s.parts[i].truth.unwrap_or(s.parts[i].world_from_part);

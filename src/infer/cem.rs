@@ -185,9 +185,11 @@ pub fn settle(p: &Problem, s: &mut CemOutcome, prior: Prior, opts: &Options) {
     }
 }
 
-/// Decide the relations of part `k` as it enters, one at a time: take the candidate with
-/// the best gain that contradicts none taken, refit the part to its observation and the
-/// relations taken so far, and judge the rest again with the sharper pose and covariance —
+/// Decide the relations of part `k` as it enters, one at a time: of the candidates that
+/// contradict none taken, the one with the most evidence is taken if its decision is
+/// positive too (`gain::Gain`) and its refit does not cost more than that; the part is
+/// refitted to its observation and the relations taken so far, and the rest are judged
+/// again with the sharper pose and covariance —
 /// so that of a screw whose head sits on a stick and whose tip ends 2 mm under the plate,
 /// whichever contact fits best is taken and the other is then seen to be 2 mm off.
 #[allow(clippy::too_many_arguments)]
@@ -290,21 +292,16 @@ pub(super) fn enter_part(
         }
         mine = still_open;
         let Some((c, _, gain)) = best else { break };
+        if gain <= 0.0 {
+            // Not worth its prior (`gain_of`); the refit could only lower it further.
+            mine.retain(|&d| d != c);
+            continue;
+        }
         taken.push(c);
         on[c] = true;
         let rels: Vec<Candidate> = taken.iter().map(|&t| graph.candidates[t]).collect();
         let cons = super::classes::spanning(&local, &rels);
         if cons == fitted {
-            if gain <= 0.0 {
-                // Implied for this part by the relations it has taken, but only with the
-                // other parts where they stand now, and not worth its prior (`gain_of`):
-                // a cube taken coaxial with a free cube below is not also on the plate
-                // hole nearest that cube, which would carry both onto it.
-                taken.pop();
-                on[c] = false;
-                mine.retain(|&d| d != c);
-                continue;
-            }
             // The pose stays where the same constraints put it, so only the new relation's
             // information is new.
             let r = &graph.candidates[c];
@@ -375,6 +372,8 @@ fn refitted_gain(
         return gain;
     }
     let ratio = moved / predicted;
+    // Angle and offset alike, also where the decision has no angle share: the refit moves
+    // the part's rotation as well as its position.
     gain - 0.5 * judged(nk, nj) * (ratio - 1.0).max(0.0)
 }
 

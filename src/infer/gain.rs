@@ -53,7 +53,12 @@ pub fn tau(opts: &Options, kind: RelationKind) -> f64 {
 pub(super) struct Gain {
     /// The observations' log-odds: what orders a part's relations at admission.
     pub evidence: f64,
-    /// What decides whether the relation holds, at admission and in the rounds.
+    /// What decides whether the relation holds: in the rounds alone, at admission with
+    /// the evidence (the most evident candidate is taken when its decision is positive).
+    /// A relation implied for the entering part by those it took, with the other parts
+    /// where they stand now, is held to it too: a cube taken coaxial with a free cube
+    /// below is not also on the plate hole nearest that cube, which would carry both
+    /// onto it.
     pub decision: f64,
 }
 
@@ -77,8 +82,9 @@ pub(super) struct Gain {
 /// judges a candidate without its pair's chosen relations, but what those relations hold
 /// is not free).
 ///
-/// Where one of the two parts has n axes parallel to its axis in the pair (a base plate's
-/// grid of holes: n = 81 on our kit), the other part could have been put on any of the n,
+/// With `offset_spread` (the paper's test has no such prior): where one of the two parts
+/// has n axes parallel to its axis in the pair (a base plate's grid of holes: n = 81 on
+/// our kit), the other part could have been put on any of the n,
 /// or on none of them and flat between them. The decision then takes prior log-odds −ln n
 /// for this one, and no angle share: the axes of all n are parallel, and so is a part's
 /// axis lying anywhere flat on the plate, so the angle tells none of them from another or
@@ -125,9 +131,9 @@ pub(super) fn gain_of(
         let angle = 0.5 * (opts.tau_angle - a2);
         let offset =
             dof * (p.catalog.spread_mm.ln() - 0.5 * (std::f64::consts::TAU * vo).ln()) - 0.5 * o2;
-        let copies = copies(p, c);
-        let decision = if copies > 1 {
-            offset - (copies as f64).ln()
+        let places = copies(p, c);
+        let decision = if places > 1 {
+            offset - (places as f64).ln()
         } else {
             angle + offset
         };
