@@ -438,6 +438,30 @@ fn a_cube_left_free_on_the_plate_is_not_taken_onto_a_hole_nearby() {
     }
 }
 
+/// The second kit's k2_mixed: a ring put down on a 60 × 40 mm slab, 11 mm from two of its
+/// three slots. Weighed against offsets spread over the 600 mm table, a slot the ring was
+/// seen 2 σ from won, and the ring was taken into it in these trials at N2–N3; the
+/// decision now spreads an unrelated offset over the larger part of the pair, the slab
+/// (`infer::gain::gain_of`), and the ring stays where it was put.
+#[test]
+fn a_ring_put_down_between_a_slabs_slots_is_not_taken_into_one() {
+    let cat = kit2();
+    let tasks = kit2_tasks(&cat).unwrap();
+    for (sigma, seed) in [(2.0, 3104), (3.0, 3200), (3.0, 3201), (3.0, 3204)] {
+        let (s, truth, o) = ag_run(&cat, &tasks, "k2_mixed", sigma, seed, &Options::default());
+        let id = |name: &str| s.parts.iter().position(|q| q.id == name).unwrap();
+        let (ring, slab) = (id("ring_1"), id("slab_1"));
+        let in_slot = o.relations.iter().any(|c| {
+            c.kind() == RelationKind::Colinear
+                && [c.a, c.b].contains(&ring)
+                && [c.a, c.b].contains(&slab)
+        });
+        assert!(!in_slot, "seed {seed}: ring_1 taken into a slab slot");
+        assert!(o.converged, "seed {seed}");
+        assert_eq!(f_measure(&o.relations, &truth).0, 1.0, "seed {seed}");
+    }
+}
+
 /// The second kit's k2_ringed_bridge at N3, seed 2200: the pin through the ring is taken
 /// with its collar on the slab, 3 mm low, sunk into the ring. The search's hypothesis pins
 /// the collar on the ring's top face; the classification then judged the pin's other

@@ -21,13 +21,21 @@ pub struct Catalog {
     /// included — the places on that part another could have been put on the same
     /// footing (a base plate's grid of holes; `infer::gain`).
     pub axis_copies: Vec<Vec<usize>>,
+    /// Per type, its largest dimension (as `spread_mm`, of that type alone), mm: the
+    /// scale over which another part could be put on it (`infer::gain`).
+    pub size_mm: Vec<f64>,
 }
 
 impl Catalog {
     pub fn new(types: Vec<PartType>) -> Catalog {
         let axis_copies = types.iter().map(axis_copies).collect();
+        let size_mm = types
+            .iter()
+            .map(|t| spread_mm(std::slice::from_ref(t)))
+            .collect();
         Catalog {
             spread_mm: spread_mm(&types),
+            size_mm,
             types,
             axis_copies,
         }

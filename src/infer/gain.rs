@@ -6,7 +6,8 @@
 //! deviation predicted from the two parts' current pose uncertainty) and τ the χ² quantile
 //! of its degrees of freedom; ours keeps that test as the gate and weighs a relation that
 //! passes it by a likelihood ratio for its offset (`gain_of`), and an axis of which a part
-//! has many parallel copies (a plate's grid of holes) by a prior of one in that many. The
+//! has many parallel copies (a plate's grid of holes) by a prior of one in that many,
+//! deciding it against offsets spread over the larger part of the pair. The
 //! pose uncertainty is the observation's, shrunk by the relations currently chosen —
 //! except those of the same part pair, so a relation is never judged by the certainty it
 //! lent itself.
@@ -47,8 +48,9 @@ pub fn tau(opts: &Options, kind: RelationKind) -> f64 {
     }
 }
 
-/// A candidate's gain two ways (`gain_of`): the observations' log-odds alone, and with
-/// the prior of a part that has many places for the other.
+/// A candidate's gain two ways (`gain_of`): the observations' log-odds against offsets
+/// spread over the scene, and against the places the larger part of the pair leaves the
+/// other, with the prior of a part that has many places for it.
 #[derive(Debug, Clone, Copy)]
 pub(super) struct Gain {
     /// The observations' log-odds: what orders a part's relations at admission.
@@ -91,6 +93,15 @@ pub(super) struct Gain {
 /// from none. Without it, a cube left free on the plate at N3–N4 was taken onto a hole
 /// 10–15 mm from where it was seen in most trials: every place on a 30 mm grid is within
 /// the gate of some hole, and the angle share alone outweighed the offset's evidence.
+///
+/// The decision also weighs the offset of an unrelated pair as spread over the larger of
+/// the two parts (`Catalog::size_mm`), not over the scene: a ring put down on a 60 mm slab
+/// 11 mm from two of its slots could be anywhere on the slab, not anywhere on the table,
+/// and against the table's 600 mm it was put into a slot it was 2 σ from in half of the
+/// trials at N2–N3. The evidence keeps the scene's spread, so that two parts' candidates
+/// are ordered on one scale: ordered by each pair's own spread, a pin's collar on its
+/// block (60 mm) lost to the pin's end on the table (600 mm), 4 mm lower.
+///
 /// The order in which a part takes its relations stays with the evidence: ordered by the
 /// decision, a cube among neighbours took its flush faces before its plate hole and then
 /// judged the hole at a variance those faces had sharpened, and lost it.
@@ -129,13 +140,17 @@ pub(super) fn gain_of(
         // the offset alone stray to 18.5 where 2 dof allow 13.8.
         let paper = 0.5 * (chi2_999(free_dims) - a2 - o2);
         let angle = 0.5 * (opts.tau_angle - a2);
-        let offset =
-            dof * (p.catalog.spread_mm.ln() - 0.5 * (std::f64::consts::TAU * vo).ln()) - 0.5 * o2;
+        let density = dof * (0.5 * (std::f64::consts::TAU * vo).ln()) + 0.5 * o2;
+        let offset = dof * p.catalog.spread_mm.ln() - density;
+        // Whether it holds is judged against where the part could otherwise be on the
+        // other: spread over the larger of the two, not over the scene.
+        let size = |i: usize| p.catalog.size_mm[p.scene.parts[i].type_index];
+        let near = dof * size(c.a).max(size(c.b)).ln() - density;
         let places = copies(p, c);
         let decision = if places > 1 {
-            offset - (places as f64).ln()
+            near - (places as f64).ln()
         } else {
-            angle + offset
+            angle + near
         };
         let gated = |l: f64| if paper > 0.0 { l } else { paper.min(l) };
         (gated(angle + offset), gated(decision))
