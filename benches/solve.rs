@@ -1,6 +1,7 @@
 //! Solve-time benchmark (`cargo bench --bench solve`): one full AG solve on each of the 8
 //! evaluation tasks and on random assemblies of 20, 50 and 100 parts, and the incremental
-//! case. Medians over repeated runs on one core; the figures go to docs/results.md.
+//! case. Medians over repeated runs on one core, and the slowest run; the figures go to
+//! docs/results.md.
 //!
 //! `cargo bench --bench solve -- quick` runs fewer repetitions.
 
@@ -14,11 +15,12 @@ use teachcell::graph::CompatCache;
 use teachcell::infer::{run, Incremental, Method, Options, Prior, Problem};
 use teachcell::scene::Scene;
 
+/// Median and slowest solve, mean F, and how many solves did not converge.
 fn time_solve(
     cat: &teachcell::catalog::Catalog,
     scenes: &[Scene],
     reps: usize,
-) -> (f64, f64, usize) {
+) -> (f64, f64, f64, usize) {
     let mut times = Vec::new();
     let mut fs = Vec::new();
     let mut cache = CompatCache::new();
@@ -45,8 +47,10 @@ fn time_solve(
             nc += usize::from(!o.converged);
         }
     }
+    let slowest = times.iter().copied().fold(0.0, f64::max);
     (
         median(&mut times),
+        slowest,
         fs.iter().sum::<f64>() / fs.len() as f64,
         nc,
     )
@@ -75,11 +79,13 @@ fn incremental(cat: &teachcell::catalog::Catalog, quick: bool) {
         let _ = inc.outcome();
         finish.push(t.elapsed().as_secs_f64() * 1e3);
     }
+    let slowest = update.iter().copied().fold(0.0, f64::max);
     println!(
-        "{:<18} {:>6} {:>12.2}   (refinement on demand: {:.2} ms)",
+        "{:<18} {:>6} {:>12.2} {:>10.2}   (refinement on demand: {:.2} ms)",
         "add_to_50",
         1,
         median(&mut update),
+        slowest,
         median(&mut finish)
     );
 }
@@ -89,16 +95,19 @@ fn main() {
     let reps = if quick { 1 } else { 5 };
     let cat = parse_catalog(include_str!("../config/parts.toml"), "config/parts.toml").unwrap();
     println!(
-        "{:<18} {:>6} {:>12} {:>8} {:>14}",
-        "scene", "parts", "median ms", "F", "not converged"
+        "{:<18} {:>6} {:>12} {:>10} {:>8} {:>14}",
+        "scene", "parts", "median ms", "max ms", "F", "not converged"
     );
     for (i, t) in paper_tasks(&cat).unwrap().iter().enumerate() {
         let scenes: Vec<Scene> = (0..5)
             .map(|k| observe(&t.scene, 2.0, 2.0, 50 + 10 * i as u64 + k))
             .collect();
         let n = t.scene.parts.iter().filter(|p| !p.fixed).count();
-        let (ms, f, nc) = time_solve(&cat, &scenes, reps);
-        println!("{:<18} {:>6} {:>12.2} {:>8.3} {:>14}", t.name, n, ms, f, nc);
+        let (ms, max, f, nc) = time_solve(&cat, &scenes, reps);
+        println!(
+            "{:<18} {:>6} {:>12.2} {:>10.2} {:>8.3} {:>14}",
+            t.name, n, ms, max, f, nc
+        );
     }
     incremental(&cat, quick);
     for n in [20usize, 50, 100] {
@@ -106,12 +115,13 @@ fn main() {
         let scenes: Vec<Scene> = (0..if quick { 1 } else { 3 })
             .map(|k| observe(&truth, 2.0, 2.0, 7 + k))
             .collect();
-        let (ms, f, nc) = time_solve(&cat, &scenes, if quick { 1 } else { 3 });
+        let (ms, max, f, nc) = time_solve(&cat, &scenes, if quick { 1 } else { 3 });
         println!(
-            "{:<18} {:>6} {:>12.2} {:>8.3} {:>14}",
+            "{:<18} {:>6} {:>12.2} {:>10.2} {:>8.3} {:>14}",
             format!("random_{n}"),
             n,
             ms,
+            max,
             f,
             nc
         );
