@@ -8,7 +8,7 @@ use super::gain::{
     gain_of, gains, information, observation_noise, posterior_sum, relation_information, tau,
     CovFactor, Posterior,
 };
-use super::mstep::m_step;
+use super::mstep::{m_step, m_step_capped};
 use super::problem::Problem;
 use super::Options;
 use crate::geometry::{Pose, RelationKind, Row};
@@ -508,7 +508,9 @@ fn repair(
                 on[k] = false;
             }
             let mut xs = x.clone();
-            let rep = m_step(p, &mut xs, &chosen(graph, on), opts.sigma_rel, 30);
+            // A fit that will not come below twice the best so far is given up early.
+            let cap = best.as_ref().map_or(f64::INFINITY, |b| 2.0 * b.1);
+            let rep = m_step_capped(p, &mut xs, &chosen(graph, on), opts.sigma_rel, 30, cap);
             for &k in &drop {
                 on[k] = true;
             }
