@@ -280,6 +280,15 @@ fn ag_run(
     (s, truth, o)
 }
 
+/// Whether the outcome has any axis of part `a` colinear with one of part `b`.
+fn coaxial(s: &Scene, o: &Outcome, a: &str, b: &str) -> bool {
+    let id = |name: &str| s.parts.iter().position(|q| q.id == name).unwrap();
+    let (a, b) = (id(a), id(b));
+    o.relations.iter().any(|c| {
+        c.kind() == RelationKind::Colinear && [c.a, c.b].contains(&a) && [c.a, c.b].contains(&b)
+    })
+}
+
 /// `ag_run`'s trial: whether it converged, and its F against the true relations.
 fn ag_trial(
     cat: &Catalog,
@@ -422,15 +431,8 @@ fn a_cube_left_free_on_the_plate_is_not_taken_onto_a_hole_nearby() {
     let tasks = paper_tasks(&cat).unwrap();
     for seed in [4300, 4302, 4304] {
         let (s, truth, o) = ag_run(&cat, &tasks, "t6_side_bolt", 4.0, seed, &Options::default());
-        let id = |name: &str| s.parts.iter().position(|q| q.id == name).unwrap();
-        let (cube, plate) = (id("cube_3"), id("plate"));
-        let on_plate_hole = o.relations.iter().any(|c| {
-            c.kind() == RelationKind::Colinear
-                && [c.a, c.b].contains(&cube)
-                && [c.a, c.b].contains(&plate)
-        });
         assert!(
-            !on_plate_hole,
+            !coaxial(&s, &o, "cube_3", "plate"),
             "seed {seed}: cube_3 taken onto a plate hole"
         );
         assert!(o.converged, "seed {seed}");
@@ -449,14 +451,10 @@ fn a_ring_put_down_between_a_slabs_slots_is_not_taken_into_one() {
     let tasks = kit2_tasks(&cat).unwrap();
     for (sigma, seed) in [(2.0, 3104), (3.0, 3200), (3.0, 3201), (3.0, 3204)] {
         let (s, truth, o) = ag_run(&cat, &tasks, "k2_mixed", sigma, seed, &Options::default());
-        let id = |name: &str| s.parts.iter().position(|q| q.id == name).unwrap();
-        let (ring, slab) = (id("ring_1"), id("slab_1"));
-        let in_slot = o.relations.iter().any(|c| {
-            c.kind() == RelationKind::Colinear
-                && [c.a, c.b].contains(&ring)
-                && [c.a, c.b].contains(&slab)
-        });
-        assert!(!in_slot, "seed {seed}: ring_1 taken into a slab slot");
+        assert!(
+            !coaxial(&s, &o, "ring_1", "slab_1"),
+            "seed {seed}: ring_1 taken into a slab slot"
+        );
         assert!(o.converged, "seed {seed}");
         assert_eq!(f_measure(&o.relations, &truth).0, 1.0, "seed {seed}");
     }
