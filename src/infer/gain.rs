@@ -97,7 +97,7 @@ pub(super) struct Gain {
 /// The decision also weighs the offset of an unrelated pair as spread over the larger of
 /// the two parts (`Catalog::size_mm`), not over the scene: a ring put down on a 60 mm slab
 /// 11 mm from two of its slots could be anywhere on the slab, not anywhere on the table,
-/// and against the table's 600 mm it was put into a slot it was 2 σ from in half of the
+/// and against the table's 600 mm it was put into a slot it was 2 σ from in most of the
 /// trials at N2–N3. The evidence keeps the scene's spread, so that two parts' candidates
 /// are ordered on one scale: ordered by each pair's own spread, a pin's collar on its
 /// block (60 mm) lost to the pin's end on the table (600 mm), 4 mm lower.
@@ -140,12 +140,13 @@ pub(super) fn gain_of(
         // the offset alone stray to 18.5 where 2 dof allow 13.8.
         let paper = 0.5 * (chi2_999(free_dims) - a2 - o2);
         let angle = 0.5 * (opts.tau_angle - a2);
-        let density = dof * (0.5 * (std::f64::consts::TAU * vo).ln()) + 0.5 * o2;
-        let offset = dof * p.catalog.spread_mm.ln() - density;
+        // −log of the offset's density were the relation on.
+        let on_cost = dof * (0.5 * (std::f64::consts::TAU * vo).ln()) + 0.5 * o2;
+        let offset = dof * p.catalog.spread_mm.ln() - on_cost;
         // Whether it holds is judged against where the part could otherwise be on the
         // other: spread over the larger of the two, not over the scene.
         let size = |i: usize| p.catalog.size_mm[p.scene.parts[i].type_index];
-        let near = dof * size(c.a).max(size(c.b)).ln() - density;
+        let near = dof * size(c.a).max(size(c.b)).ln() - on_cost;
         let places = copies(p, c);
         let decision = if places > 1 {
             near - (places as f64).ln()
