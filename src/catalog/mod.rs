@@ -21,20 +21,17 @@ pub struct Catalog {
     /// included — the places on that part another could have been put on the same
     /// footing (a base plate's grid of holes; `infer::gain`).
     pub axis_copies: Vec<Vec<usize>>,
-    /// Per type, its largest dimension (as `spread_mm`, of that type alone), mm: the
-    /// scale over which another part could be put on it (`infer::gain`).
+    /// Per type, its largest dimension, mm: the scale over which another part could be
+    /// put on it (`infer::gain`); `spread_mm` is the largest of them.
     pub size_mm: Vec<f64>,
 }
 
 impl Catalog {
     pub fn new(types: Vec<PartType>) -> Catalog {
         let axis_copies = types.iter().map(axis_copies).collect();
-        let size_mm = types
-            .iter()
-            .map(|t| spread_mm(std::slice::from_ref(t)))
-            .collect();
+        let size_mm: Vec<f64> = types.iter().map(size_mm).collect();
         Catalog {
-            spread_mm: spread_mm(&types),
+            spread_mm: size_mm.iter().copied().fold(1.0, f64::max),
             size_mm,
             types,
             axis_copies,
@@ -131,32 +128,30 @@ fn axis_copies(t: &PartType) -> Vec<usize> {
         .collect()
 }
 
-/// The largest dimension of any solid, or side of the box around any part's feature
-/// samples, of the types, mm (at least 1).
-fn spread_mm(types: &[PartType]) -> f64 {
+/// The largest dimension of any of the type's solids, or side of the box around its
+/// feature samples, mm (at least 1).
+fn size_mm(t: &PartType) -> f64 {
     let mut out: f64 = 1.0;
-    for t in types {
-        for s in &t.shapes {
-            let d = match &s.kind {
-                ShapeKind::Box { size } => size.max(),
-                ShapeKind::Cylinder { radius, length } => length.max(2.0 * radius),
-            };
-            out = out.max(d);
-        }
-        let mut lo = nalgebra::Vector3::repeat(f64::INFINITY);
-        let mut hi = -lo;
-        for q in t
-            .planes
-            .iter()
-            .flat_map(|f| &f.samples)
-            .chain(t.axes.iter().flat_map(|f| &f.samples))
-        {
-            lo = lo.inf(&q.coords);
-            hi = hi.sup(&q.coords);
-        }
-        if lo.x <= hi.x {
-            out = out.max((hi - lo).max());
-        }
+    for s in &t.shapes {
+        let d = match &s.kind {
+            ShapeKind::Box { size } => size.max(),
+            ShapeKind::Cylinder { radius, length } => length.max(2.0 * radius),
+        };
+        out = out.max(d);
+    }
+    let mut lo = nalgebra::Vector3::repeat(f64::INFINITY);
+    let mut hi = -lo;
+    for q in t
+        .planes
+        .iter()
+        .flat_map(|f| &f.samples)
+        .chain(t.axes.iter().flat_map(|f| &f.samples))
+    {
+        lo = lo.inf(&q.coords);
+        hi = hi.sup(&q.coords);
+    }
+    if lo.x <= hi.x {
+        out = out.max((hi - lo).max());
     }
     out
 }
