@@ -31,7 +31,10 @@ fn main() {
         &mut CompatCache::new(),
     );
     let on = vec![false; graph.candidates.len()];
-    let g = gains(&p, &graph, &p.obs, &on, &on, &opts);
+    let g: Vec<f64> = gains(&p, &graph, &p.obs, &on, &on, &opts)
+        .iter()
+        .map(|g| g.decision)
+        .collect();
     let next = classify(&graph, &g, Prior::ExactPair);
     let name = |c: &teachcell::graph::Candidate| {
         let (ta, tb) = (p.type_of(c.a), p.type_of(c.b));

@@ -460,6 +460,23 @@ fn a_ring_put_down_between_a_slabs_slots_is_not_taken_into_one() {
     }
 }
 
+/// The second kit's k2_mixed at N2 (seed 3102) and N4 (3303, 3304): the ring on the slab
+/// was still taken into a slot, or flush with the slab's wrong face, at a decision the
+/// errors linearised at admission put above nothing. Held there, it drags the slab along,
+/// and the observations pay more than predicted: in 3102 the answer costs Δχ² 5.6 more
+/// than the truth. Once CEM has settled, each chosen relation is weighed again with its
+/// cost refitted (`infer::rejudge`), and the ring is found where it was put.
+#[test]
+fn a_relation_that_drags_its_partner_is_weighed_by_its_refitted_cost() {
+    let cat = kit2();
+    let tasks = kit2_tasks(&cat).unwrap();
+    for (sigma, seed) in [(2.0, 3102), (4.0, 3303), (4.0, 3304)] {
+        let (_, truth, o) = ag_run(&cat, &tasks, "k2_mixed", sigma, seed, &Options::default());
+        assert!(o.converged, "seed {seed}");
+        assert_eq!(f_measure(&o.relations, &truth).0, 1.0, "seed {seed}");
+    }
+}
+
 /// The second kit's k2_ringed_bridge at N3, seed 2200: the pin through the ring is taken
 /// with its collar on the slab, 3 mm low, sunk into the ring. The search's hypothesis pins
 /// the collar on the ring's top face; the classification then judged the pin's other

@@ -6,7 +6,7 @@
 use super::classify::{classify, Prior};
 use super::gain::{
     gain_of, gains, information, observation_noise, posterior_sum, relation_information, tau,
-    CovFactor, Posterior,
+    CovFactor, Gain, Posterior,
 };
 use super::mstep::{m_step, m_step_capped};
 use super::problem::Problem;
@@ -32,6 +32,9 @@ pub struct CemOutcome {
     /// Each part's pose covariance given the chosen relations (`posterior_sum`), kept
     /// while neither its relations nor the poses they involve change.
     pub noise: Vec<Option<Posterior>>,
+    /// The gains of the last classification, at the poses and relations it left when it
+    /// changed nothing (`settled`): what `rejudge` starts from. Emptied when taken.
+    pub(super) last_gains: Vec<Gain>,
 }
 
 pub fn run(p: &Problem, opts: &Options, prior: Prior, cache: &mut CompatCache) -> CemOutcome {
@@ -46,6 +49,7 @@ pub fn run(p: &Problem, opts: &Options, prior: Prior, cache: &mut CompatCache) -
         iterations: 0,
         settled: false,
         noise: vec![None; p.n()],
+        last_gains: Vec::new(),
     };
     // Parts enter in demonstration order, as they did on the table, each judged against
     // poses the earlier relations have already sharpened instead of all at once against
@@ -178,6 +182,7 @@ pub fn settle(p: &Problem, s: &mut CemOutcome, prior: Prior, opts: &Options) {
             None,
             prior,
             opts,
+            &mut s.last_gains,
         ) {
             s.settled = true;
             break;
@@ -391,8 +396,10 @@ fn round(
     active: Option<&[bool]>,
     prior: Prior,
     opts: &Options,
+    last_gains: &mut Vec<Gain>,
 ) -> bool {
-    let mut g = gains(p, graph, x, on, pinned, opts);
+    *last_gains = gains(p, graph, x, on, pinned, opts);
+    let mut g: Vec<f64> = last_gains.iter().map(|g| g.decision).collect();
     for (k, gk) in g.iter_mut().enumerate() {
         let c = &graph.candidates[k];
         if pinned[k] {

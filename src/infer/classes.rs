@@ -25,6 +25,36 @@ fn find(parent: &mut [usize], i: usize) -> usize {
     r
 }
 
+/// Whether two features (part, kind, feature) are in one class of the relations `rels`:
+/// joined through any chain of them, so that a relation between the two is implied.
+pub(super) fn connected(
+    rels: &[Candidate],
+    from: (usize, RelationKind, usize),
+    to: (usize, RelationKind, usize),
+) -> bool {
+    let mut ids: IndexMap<(usize, RelationKind, usize), usize> = IndexMap::default();
+    let mut parent: Vec<usize> = Vec::new();
+    let mut id = |key, parent: &mut Vec<usize>| {
+        *ids.entry(key).or_insert_with(|| {
+            parent.push(parent.len());
+            parent.len() - 1
+        })
+    };
+    let (f, t) = (id(from, &mut parent), id(to, &mut parent));
+    for c in rels {
+        if c.pair.kind != from.1 {
+            continue;
+        }
+        let a = id((c.a, c.pair.kind, c.pair.fa), &mut parent);
+        let b = id((c.b, c.pair.kind, c.pair.fb), &mut parent);
+        let (ra, rb) = (find(&mut parent, a), find(&mut parent, b));
+        if ra != rb {
+            parent[ra.max(rb)] = ra.min(rb);
+        }
+    }
+    find(&mut parent, f) == find(&mut parent, t)
+}
+
 /// A spanning set of constraints equivalent to `chosen`: per class, every member joined to
 /// the class's member on a fixed part when there is one, else to its first member.
 pub fn spanning(p: &Problem, chosen: &[Candidate]) -> Vec<Candidate> {

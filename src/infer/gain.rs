@@ -52,7 +52,7 @@ pub fn tau(opts: &Options, kind: RelationKind) -> f64 {
 /// spread over the scene, and against the places the larger part of the pair leaves the
 /// other, with the prior of a part that has many places for it.
 #[derive(Debug, Clone, Copy)]
-pub(super) struct Gain {
+pub struct Gain {
     /// The observations' log-odds: what orders a part's relations at admission.
     pub evidence: f64,
     /// What decides whether the relation holds: in the rounds alone, at admission with
@@ -62,6 +62,11 @@ pub(super) struct Gain {
     /// below is not also on the plate hole nearest that cube, which would carry both
     /// onto it.
     pub decision: f64,
+    /// What the decision takes off for the observations, as the errors linearised at the
+    /// current poses predict it (half the squared normalised errors it counts): `rejudge`
+    /// puts the refitted cost in its place. None where the gate decides, and for the
+    /// paper's test.
+    pub linear_cost: Option<f64>,
 }
 
 /// A candidate's gain: the log-odds of its holding against not, from its angle and
@@ -128,7 +133,7 @@ pub(super) fn gain_of(
         Some((ha, hb)) if undecided => e.normalised(wa, ha, wb, hb, kind).free_dims,
         _ => n.free_dims,
     };
-    let (evidence, decision) = if opts.offset_spread {
+    let (evidence, decision, linear_cost) = if opts.offset_spread {
         // A plane's offset is a distance along its normal, an axis's a point in the plane
         // across it.
         let dof = match kind {
@@ -154,14 +159,20 @@ pub(super) fn gain_of(
             angle + near
         };
         let gated = |l: f64| if paper > 0.0 { l } else { paper.min(l) };
-        (gated(angle + offset), gated(decision))
+        let cost = match places {
+            _ if paper <= 0.0 => None,
+            1 => Some(0.5 * (a2 + o2)),
+            _ => Some(0.5 * o2),
+        };
+        (gated(angle + offset), gated(decision), cost)
     } else {
         let paper = 0.5 * (tau(opts, kind) - a2 - o2);
-        (paper, paper)
+        (paper, paper, None)
     };
     Gain {
         evidence: evidence + opts.prior_log_odds,
         decision: decision + opts.prior_log_odds,
+        linear_cost,
     }
 }
 
@@ -177,7 +188,7 @@ fn copies(p: &Problem, c: &Candidate) -> usize {
 
 /// The χ² quantile at 1 − 10⁻³ for `dof` degrees of freedom (1 to 4; none free is judged
 /// as one).
-fn chi2_999(dof: usize) -> f64 {
+pub(super) const fn chi2_999(dof: usize) -> f64 {
     match dof {
         0 | 1 => 10.83,
         2 => 13.82,
@@ -257,7 +268,7 @@ pub fn gains(
     on: &[bool],
     pinned: &[bool],
     opts: &Options,
-) -> Vec<f64> {
+) -> Vec<Gain> {
     let first = posterior(p, graph, x, on, opts);
     let factors: Vec<CovFactor> = first.iter().map(|n| CovFactor::of(&n.cov)).collect();
     let mut total: Vec<Matrix6<f64>> = (0..p.n()).map(|i| information(p, i)).collect();
@@ -312,7 +323,12 @@ pub fn gains(
     let world: Vec<WorldFeatures> = (0..p.n())
         .map(|i| WorldFeatures::new(p.type_of(i), &x[i]))
         .collect();
-    let mut out = vec![0.0; graph.candidates.len()];
+    let unjudged = Gain {
+        evidence: 0.0,
+        decision: 0.0,
+        linear_cost: None,
+    };
+    let mut out = vec![unjudged; graph.candidates.len()];
     for (gi, g) in graph.groups.iter().enumerate() {
         let (na, nb) = (noise_without(g.a, gi), noise_without(g.b, gi));
         let any_on = by_group.contains_key(&(g.a, gi)) || by_group.contains_key(&(g.b, gi));
@@ -327,7 +343,7 @@ pub fn gains(
                 None => None,
             };
             let held_ref = held.as_ref().map(|(a, b)| (a, b));
-            out[k] = gain_of(p, &e, &world[c.a], &na, &world[c.b], &nb, c, held_ref, opts).decision;
+            out[k] = gain_of(p, &e, &world[c.a], &na, &world[c.b], &nb, c, held_ref, opts);
         }
     }
     out

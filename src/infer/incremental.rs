@@ -62,6 +62,7 @@ impl<C: Deref<Target = Catalog>> Incremental<C> {
         let active = vec![true; p.n()];
         admit(&p, &mut self.state, &active, k, self.prior, &self.opts);
         settle(&p, &mut self.state, self.prior, &self.opts);
+        super::rejudge::rejudge(&p, &mut self.state, self.prior, &self.opts, Some(k));
     }
 
     /// The relations CEM currently holds to be true.

@@ -14,6 +14,7 @@ mod mstep;
 mod problem;
 mod rdv;
 mod refine;
+mod rejudge;
 mod revise;
 mod solids;
 mod sparse;
@@ -135,7 +136,8 @@ pub fn run(p: &Problem, method: Method, opts: &Options, cache: &mut CompatCache)
 }
 
 fn run_ag(p: &Problem, prior: Prior, opts: &Options, cache: &mut CompatCache) -> Outcome {
-    let cem = cem::run(p, opts, prior, cache);
+    let mut cem = cem::run(p, opts, prior, cache);
+    rejudge::rejudge(p, &mut cem, prior, opts, None);
     solids::finish_separated(p, &cem, prior, opts)
 }
 
