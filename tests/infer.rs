@@ -257,6 +257,40 @@ fn answers_with_solids_sinking_or_floating_are_mended() {
     }
 }
 
+/// t9 at N4, seed 7304: at CEM's poses two screws sink into their cubes, which the
+/// refinement mends, and the long slat lying on its side was taken level with the screw
+/// tips 13 mm above the plate, floating. The search from CEM's poses spent its hypotheses
+/// on the screws; the answer it kept is now searched from again, and the slat is found on
+/// the plate. t7 at N4, seed 5304, is mended the same way. Both nothing sinking or
+/// floating; t9's trial keeps its one wrong relation (the cube offset 5 mm on the one
+/// below, taken coaxial, which the observations there cannot tell).
+#[test]
+fn an_answer_still_faulty_after_the_search_is_searched_from_again() {
+    let cat = kit();
+    let tasks = paper_tasks(&cat).unwrap();
+    // t9's F is that of one false relation, the offset cube's, and every true one found.
+    for (name, seed, f) in [("t9_workshop", 7304, 0.989), ("t7_real_task", 5304, 1.0)] {
+        let task = tasks.iter().find(|t| t.name == name).unwrap();
+        let s = observe(&task.scene, 4.0, 4.0, seed);
+        let p = Problem::new(&cat, &s);
+        let truth = truth_relations(&p, &s);
+        let o = run(
+            &p,
+            Method::Ag(Prior::ExactPair),
+            &Options::default(),
+            &mut CompatCache::new(),
+        );
+        assert!(o.converged, "{name}");
+        assert_eq!(sinking(&p, &o.poses, &o.relations), vec![], "{name}");
+        assert_eq!(
+            unsupported(&p, &o.poses, &o.relations),
+            Vec::<usize>::new(),
+            "{name}"
+        );
+        assert!(f_measure(&o.relations, &truth).0 >= f, "{name}");
+    }
+}
+
 /// One run of AG on the task `name` of `tasks`, observed at `sigma` (mm and degrees) with
 /// `seed`: the observed scene, its true relations and AG's outcome.
 fn ag_run(

@@ -295,6 +295,13 @@ pub fn unsupported(p: &Problem, x: &[Pose], rels: &[Candidate]) -> Vec<usize> {
 /// hypothesis beats it, or to be compared with the one that does (a refinement costs as
 /// much as several hypotheses). A CEM answer without faults is refined and judged again,
 /// and searched from if the refinement shows one.
+///
+/// The answer kept, where it still has faults and was not itself the root of a search,
+/// is searched from once more, with a fresh budget of hypotheses. At CEM's poses the
+/// search can spend its budget on faults the refinement removes: t9 at N4 (seed 7304)
+/// had two screws sunk into their cubes there and held after refinement, and the fault
+/// left, its long slat lying on its side taken level with the screw tips 13 mm above the
+/// plate, was never tried against an answer without the others.
 pub(super) fn finish_separated(
     p: &Problem,
     cem: &CemOutcome,
@@ -315,22 +322,35 @@ pub(super) fn finish_separated(
         }
     }
     let mut root = Answer::refined(p, cem, opts);
+    let mut searched = false;
     if found.is_none() && root.mendable() {
         root.state = Some(cem.clone());
         found = separate(p, &root, prior, opts);
+        searched = true;
     }
     // The faults found at CEM's poses may have been theirs alone, gone once refined: the
     // answer found replaces the refined root only where it sinks less.
-    match found {
-        Some(kept) if kept.depth < root.depth - BETTER_MM => kept.out,
-        _ => root.out,
+    let mut kept = match found {
+        Some(kept) if kept.depth < root.depth - BETTER_MM => {
+            searched = false;
+            kept
+        }
+        _ => root,
+    };
+    if !searched && kept.mendable() {
+        if kept.state.is_none() {
+            kept.state = Some(cem.clone());
+        }
+        if let Some(again) = separate(p, &kept, prior, opts) {
+            kept = again;
+        }
     }
-    .expect("refined")
+    kept.out.expect("refined")
 }
 
 /// The search for an answer whose solids neither sink into each other nor float (module
 /// doc): a beam over chains of up to `MAX_PINS` hypotheses, at most `MAX_TRIALS` of them.
-/// The refined answer that beats `root`, if one does.
+/// The refined answer that beats `root`, if one does, with its CEM state.
 pub(super) fn separate(p: &Problem, root: &Answer, prior: Prior, opts: &Options) -> Option<Answer> {
     if !opts.solids || !root.mendable() {
         return None;
@@ -397,6 +417,11 @@ pub(super) fn separate(p: &Problem, root: &Answer, prior: Prior, opts: &Options)
         opts,
     );
     let converged = r.out.as_ref().is_some_and(|o| o.converged);
+    // Kept, so that the search can start again from it.
+    let r = Answer {
+        state: b.state,
+        ..r
+    };
     (converged && r.depth < root.depth - BETTER_MM).then_some(r)
 }
 
