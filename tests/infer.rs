@@ -434,6 +434,19 @@ fn a_part_placed_later_holds_nothing_up() {
     }
 }
 
+/// A shaft across a hole holds a part only once it is there. t6 at N4, seed 4301: the
+/// washer, put on the standing slat before the screw, was taken outside the screw's head
+/// (its face on the head's top) with the head on the slat: held on the horizontal screw,
+/// touching nothing that was there when it was let go of. It now counts as floating, the
+/// search sets it against the slat, and the screw's head on it.
+#[test]
+fn a_part_on_a_later_shaft_touches_something_already_there() {
+    let cat = kit();
+    let tasks = paper_tasks(&cat).unwrap();
+    let trial = ag_trial(&cat, &tasks, "t6_side_bolt", 4.0, 4301, &Options::default());
+    assert_eq!(trial, (true, 1.0));
+}
+
 /// The second kit's k2_mixed at N3, seed 3203: a slab lies on the table 120 mm from two
 /// stacked blocks, observed tilted by 7°. Measured midway between the parts, its top
 /// looked about as near to flush with the blocks' joint, 14 mm higher, as its underside

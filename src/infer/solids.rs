@@ -26,7 +26,9 @@
 //! before it (a coplanar relation, normals opposed; formats.md §2 lists the parts in the
 //! order they were added, and a part is let go of on what is already there) and the two
 //! solids meet there (faces level with each other at two ends of a slat hold nothing up),
-//! or when it is held on a horizontal axis (a shaft across a hole). An unsupported part
+//! or when it is held on a horizontal axis (a shaft across a hole) and touches a part placed
+//! before it (the shaft may have come later; till then it was held against what was
+//! there). An unsupported part
 //! counts as `UNSUPPORTED_MM` of sinking, and its hypotheses are the candidates that would
 //! set a downward face of it on another part.
 
@@ -239,6 +241,7 @@ fn rests_on(p: &Problem, x: &[Pose], a: usize, fa: usize, b: usize, fb: usize) -
 /// doc).
 pub fn unsupported(p: &Problem, x: &[Pose], rels: &[Candidate]) -> Vec<usize> {
     let mut held = vec![false; p.n()];
+    let mut on_axis = vec![false; p.n()];
     let mut solids: Vec<Option<Vec<Solid>>> = vec![None; p.n()];
     let mut touch = |a: usize, b: usize| -> bool {
         for i in [a, b] {
@@ -278,11 +281,28 @@ pub fn unsupported(p: &Problem, x: &[Pose], rels: &[Candidate]) -> Vec<usize> {
             RelationKind::Colinear => {
                 let d = x[c.a].rotation * p.type_of(c.a).axes[c.pair.fa].direction.into_inner();
                 if d.z.abs() < HORIZONTAL_SIN {
-                    held[c.a] = true;
-                    held[c.b] = true;
+                    on_axis[c.a] = true;
+                    on_axis[c.b] = true;
                 }
             }
         }
+    }
+    // A shaft across a hole holds a part up, but only once the shaft is there: a part
+    // let go of before it was held against a part already there. t6's washer, put on the
+    // slat before the screw, was taken outside the screw's head (its face on the head's
+    // top, 6 mm out) and touched nothing that was there when it was let go of. The first
+    // part of a scene without a fixed part had nothing to be held against.
+    let first = (0..p.n()).find(|&i| p.var[i].is_some());
+    let alone = |i: usize| first == Some(i) && (0..p.n()).all(|j| p.var[j].is_some());
+    for i in 0..p.n() {
+        if held[i] || !on_axis[i] {
+            continue;
+        }
+        held[i] = alone(i)
+            || rels.iter().any(|c| {
+                let j = if c.a == i { c.b } else { c.a };
+                (c.a == i || c.b == i) && before(i, j) && touch(i, j)
+            });
     }
     (0..p.n())
         .filter(|&i| p.var[i].is_some() && !held[i])
