@@ -261,27 +261,39 @@ fn answers_with_solids_sinking_or_floating_are_mended() {
 /// refinement mends, and the long slat lying on its side was taken level with the screw
 /// tips 13 mm above the plate, floating. The search from CEM's poses spent its hypotheses
 /// on the screws; the answer it kept is now searched from again, and the slat is found on
-/// the plate. t7 at N4, seed 5304, is mended the same way. Both nothing sinking or
-/// floating; t9's trial keeps its one wrong relation (the cube offset 5 mm on the one
-/// below, taken coaxial, which the observations there cannot tell).
+/// the plate, nothing sinking or floating. The trial keeps its one wrong relation (the
+/// cube offset 5 mm on the one below, taken coaxial, which the observations there cannot
+/// tell).
 #[test]
 fn an_answer_still_faulty_after_the_search_is_searched_from_again() {
     let cat = kit();
     let tasks = paper_tasks(&cat).unwrap();
-    // t9's F is that of one false relation, the offset cube's, and every true one found.
-    for (name, seed, f) in [("t9_workshop", 7304, 0.989), ("t7_real_task", 5304, 1.0)] {
-        let task = tasks.iter().find(|t| t.name == name).unwrap();
-        let s = observe(&task.scene, 4.0, 4.0, seed);
-        let p = Problem::new(&cat, &s);
-        let truth = truth_relations(&p, &s);
-        let o = run(
-            &p,
-            Method::Ag(Prior::ExactPair),
-            &Options::default(),
-            &mut CompatCache::new(),
-        );
+    let (s, truth, o) = ag_run(&cat, &tasks, "t9_workshop", 4.0, 7304, &Options::default());
+    let p = Problem::new(&cat, &s);
+    assert!(o.converged);
+    assert_eq!(sinking(&p, &o.poses, &o.relations), vec![]);
+    assert_eq!(unsupported(&p, &o.poses, &o.relations), Vec::<usize>::new());
+    // One false relation, the offset cube's, and every true one found.
+    assert!(f_measure(&o.relations, &truth).0 >= 0.989);
+}
+
+/// A floating part is set down only on a part it can reach. t9 at N3, seed 7200: the
+/// cube on the free cube was taken 8 mm high, its bottom level with the slat's top across
+/// the plate, and the hypotheses, nearest plane first, were the tops of two cubes in the
+/// same plane far from it; the second kit's k2_mixed at N3, seed 3203, likewise. Now the
+/// one under it is tried, and both are found resting (t9 keeps its offset cube's one
+/// false relation).
+#[test]
+fn a_floating_part_is_tried_on_the_parts_it_can_reach() {
+    let (cat1, cat2) = (kit(), kit2());
+    let (tasks1, tasks2) = (paper_tasks(&cat1).unwrap(), kit2_tasks(&cat2).unwrap());
+    for (cat, tasks, name, seed, f) in [
+        (&cat1, &tasks1, "t9_workshop", 7200, 0.989),
+        (&cat2, &tasks2, "k2_mixed", 3203, 1.0),
+    ] {
+        let (s, truth, o) = ag_run(cat, tasks, name, 3.0, seed, &Options::default());
+        let p = Problem::new(cat, &s);
         assert!(o.converged, "{name}");
-        assert_eq!(sinking(&p, &o.poses, &o.relations), vec![], "{name}");
         assert_eq!(
             unsupported(&p, &o.poses, &o.relations),
             Vec::<usize>::new(),

@@ -30,7 +30,7 @@
 //! before it (the shaft may have come later; till then it was held against what was
 //! there). An unsupported part
 //! counts as `UNSUPPORTED_MM` of sinking, and its hypotheses are the candidates that would
-//! set a downward face of it on another part.
+//! set a downward face of it on another part whose solid it can reach.
 
 use super::cem::{chosen, enter_part, relieve, settle, CemOutcome};
 use super::{finish_ag, Options, Outcome, Prior, Problem};
@@ -546,6 +546,20 @@ fn hypotheses(p: &Problem, node: &Answer, s: &CemOutcome) -> Vec<usize> {
             })
             .map(|c| (c, p.relation_residual(&s.graph.candidates[c], x)))
             .collect();
+        // Set on the other's face, the part moves about the residual along its normal:
+        // a partner its solids do not come within that of (a cube's top level with the
+        // floating cube's bottom across the plate) cannot hold it up, however near the
+        // planes are. t9 at N3 (seed 7200) had its cube 8 mm above the one it sits on,
+        // and the hypotheses, nearest plane first, were two other cubes' tops in the same
+        // plane on the far side of the plate.
+        let own = placed_solids(p, x, i);
+        hs.retain(|&(c, r)| {
+            let cand = &s.graph.candidates[c];
+            let j = if cand.a == i { cand.b } else { cand.a };
+            let theirs = placed_solids(p, x, j);
+            own.iter()
+                .any(|a| theirs.iter().any(|b| touching(a, b, r + SINK_MM)))
+        });
         hs.sort_by(|a, b| a.1.total_cmp(&b.1));
         out.extend(hs.into_iter().take(PER_PAIR).map(|(c, _)| c));
     }
