@@ -2,11 +2,9 @@
 //! final poses? For every trial of `eval paper`, F and the pairs of parts (not joined by a
 //! reported colinear relation) whose catalogue solids overlap by more than 0.5 mm.
 //! Usage: collide_check [LEVEL] (0..3; all when omitted); KIT2=1 for the second kit.
-use teachcell::catalog::parse_catalog;
+mod common;
 use teachcell::eval::metrics::score;
-use teachcell::eval::{
-    noise::observe, noise::LEVELS, paper::truth_relations, tasks::kit2_tasks, tasks::paper_tasks,
-};
+use teachcell::eval::{noise::observe, noise::LEVELS, paper::truth_relations};
 use teachcell::geometry::Pose;
 use teachcell::graph::{Candidate, CompatCache};
 use teachcell::infer::{refine, run, spanning, Method, Options, Prior, Problem};
@@ -21,18 +19,7 @@ fn sinking(p: &Problem, x: &[Pose], rels: &[Candidate]) -> Vec<(usize, usize, f6
 fn main() {
     let lv: Option<usize> = std::env::args().nth(1).map(|s| s.parse().unwrap());
     // KIT2=1: the second kit's catalogue and tasks (`eval kit2`) instead.
-    let kit2 = std::env::var("KIT2").is_ok();
-    let file = if kit2 {
-        "tests/data/kit2.toml"
-    } else {
-        "config/parts.toml"
-    };
-    let cat = parse_catalog(&std::fs::read_to_string(file).unwrap(), file).unwrap();
-    let tasks = if kit2 {
-        kit2_tasks(&cat).unwrap()
-    } else {
-        paper_tasks(&cat).unwrap()
-    };
+    let (cat, tasks) = common::kit();
     let ntrials = 5.0 * tasks.len() as f64;
     let mut cache = CompatCache::new();
     let (mut bad_hit, mut bad, mut good_hit, mut good) = (0, 0, 0, 0);

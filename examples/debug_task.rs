@@ -1,5 +1,5 @@
-use teachcell::catalog::parse_catalog;
-use teachcell::eval::{noise::observe, paper::truth_relations, tasks::paper_tasks};
+mod common;
+use teachcell::eval::{noise::observe, paper::truth_relations};
 use teachcell::graph::CompatCache;
 use teachcell::infer::{run, Method, Options, Prior, Problem};
 fn main() {
@@ -8,18 +8,7 @@ fn main() {
     let lvl: f64 = args[2].parse().unwrap();
     let seed: u64 = args[3].parse().unwrap();
     // KIT2=1: the second kit's catalogue and tasks (`eval kit2`) instead.
-    let kit2 = std::env::var("KIT2").is_ok();
-    let file = if kit2 {
-        "tests/data/kit2.toml"
-    } else {
-        "config/parts.toml"
-    };
-    let cat = parse_catalog(&std::fs::read_to_string(file).unwrap(), file).unwrap();
-    let tasks = if kit2 {
-        teachcell::eval::tasks::kit2_tasks(&cat).unwrap()
-    } else {
-        paper_tasks(&cat).unwrap()
-    };
+    let (cat, tasks) = common::kit();
     let s = observe(&tasks[ti].scene, lvl, lvl, seed);
     let p = Problem::new(&cat, &s);
     let truth = truth_relations(&p, &s);

@@ -5,11 +5,9 @@
 //! and for the true relations at the limit's poses. Where the truth scores higher, a better
 //! search could find it; where AG's answer does, the model itself prefers it.
 //! Usage: score_check [LEVEL] (0..3; all when omitted).
-use teachcell::catalog::parse_catalog;
+mod common;
 use teachcell::eval::metrics::score;
-use teachcell::eval::{
-    noise::observe, noise::LEVELS, paper::truth_relations, tasks::kit2_tasks, tasks::paper_tasks,
-};
+use teachcell::eval::{noise::observe, noise::LEVELS, paper::truth_relations};
 use teachcell::geometry::Pose;
 use teachcell::graph::{Candidate, CompatCache, Graph};
 use teachcell::infer::gain::{gains, observation_noise};
@@ -39,18 +37,8 @@ fn objective(
 
 fn main() {
     let lv: Option<usize> = std::env::args().nth(1).map(|s| s.parse().unwrap());
-    let kit2 = std::env::var("KIT2").is_ok();
-    let file = if kit2 {
-        "tests/data/kit2.toml"
-    } else {
-        "config/parts.toml"
-    };
-    let cat = parse_catalog(&std::fs::read_to_string(file).unwrap(), file).unwrap();
-    let tasks = if kit2 {
-        kit2_tasks(&cat).unwrap()
-    } else {
-        paper_tasks(&cat).unwrap()
-    };
+    // KIT2=1: the second kit's catalogue and tasks (`eval kit2`) instead.
+    let (cat, tasks) = common::kit();
     let opts = Options::default();
     let mut cache = CompatCache::new();
     let (mut search, mut model) = (0, 0);
