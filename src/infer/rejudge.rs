@@ -69,12 +69,6 @@ fn worst(p: &Problem, s: &mut CemOutcome, opts: &Options, only: Option<usize>) -
         return None;
     }
     let chosen: Vec<usize> = (0..s.on.len()).filter(|&k| s.on[k]).collect();
-    let mut by_part: Vec<Vec<usize>> = vec![Vec::new(); p.n()];
-    for &k in &chosen {
-        let c = &s.graph.candidates[k];
-        by_part[c.a].push(k);
-        by_part[c.b].push(k);
-    }
     let mut worst: Option<(usize, f64)> = None;
     for &k in &chosen {
         let c = s.graph.candidates[k];
@@ -87,11 +81,13 @@ fn worst(p: &Problem, s: &mut CemOutcome, opts: &Options, only: Option<usize>) -
         {
             continue;
         }
-        let mut others: Vec<usize> = by_part[c.a]
+        let mut others: Vec<usize> = s
+            .graph
+            .of_part(c.a)
             .iter()
-            .chain(&by_part[c.b])
+            .chain(s.graph.of_part(c.b))
             .copied()
-            .filter(|&j| j != k)
+            .filter(|&j| j != k && s.on[j])
             .collect();
         others.sort_unstable();
         others.dedup();

@@ -319,7 +319,7 @@ pub fn unsupported(p: &Problem, x: &[Pose], rels: &[Candidate]) -> Vec<usize> {
 /// The answer kept, where it still has faults and was not itself the root of a search,
 /// is searched from once more, with a fresh budget of hypotheses. At CEM's poses the
 /// search can spend its budget on faults the refinement removes: t9 at N4 (seed 7304)
-/// had two screws sunk into their cubes there and held after refinement, and the fault
+/// had two screws sunk into their cubes there, gone once refined, and the fault
 /// left, its long slat lying on its side taken level with the screw tips 13 mm above the
 /// plate, was never tried against an answer without the others.
 pub(super) fn finish_separated(
