@@ -161,10 +161,15 @@ fn perp_distance(p: &Point3<f64>, f: &WorldFeature) -> f64 {
     (w - f.dir * f.dir.dot(&w)).norm()
 }
 
+/// Angle between the two features' lines (normals or directions, sign ignored), rad.
+pub fn pair_angle(wa: &WorldFeatures, wb: &WorldFeatures, pair: FeaturePair) -> f64 {
+    let (fa, fb) = (wa.get(pair.kind, pair.fa), wb.get(pair.kind, pair.fb));
+    fa.dir.dot(&fb.dir).abs().min(1.0).acos()
+}
+
 pub fn pair_errors(wa: &WorldFeatures, wb: &WorldFeatures, pair: FeaturePair) -> PairErrors {
     let (fa, fb) = (wa.get(pair.kind, pair.fa), wb.get(pair.kind, pair.fb));
-    let cos = fa.dir.dot(&fb.dir).abs().min(1.0);
-    let angle = cos.acos();
+    let angle = pair_angle(wa, wb, pair);
     let offset = match pair.kind {
         RelationKind::Coplanar => {
             0.5 * (fb.dir.dot(&(fa.centroid - fb.point)).abs()
@@ -239,14 +244,15 @@ fn exact(noise: &PartNoise) -> bool {
     (0..6).all(|i| noise.cov[(i, i)] == 0.0)
 }
 
-/// Variance of the angle contributed by one part's pose uncertainty.
-fn angle_variance(pose: &Pose, noise: &PartNoise, e: &PairErrors) -> f64 {
+/// Variance of the angle to a feature line of direction `dir` contributed by one part's
+/// pose uncertainty.
+fn angle_variance(pose: &Pose, noise: &PartNoise, dir: &Vector3<f64>) -> f64 {
     if exact(noise) {
         return 0.0;
     }
     let cov = &noise.cov;
-    let e1 = crate::graph::any_perpendicular(&e.dir);
-    let e2 = e.dir.cross(&e1);
+    let e1 = crate::graph::any_perpendicular(dir);
+    let e2 = dir.cross(&e1);
     let rot = |d: &Vector3<f64>| quad_rot(&pose.rotation.inverse_transform_vector(d), cov);
     0.5 * (rot(&e1) + rot(&e2))
 }
@@ -366,29 +372,44 @@ impl PairErrors {
         n.angle2 + n.offset2
     }
 
-    pub fn within_gate(
+    /// The offset half of the gate (`angle_gate` is the other): within k of its
+    /// predicted deviation.
+    pub fn within_offset_gate(
         &self,
         wa: &WorldFeatures,
         na: &PartNoise,
         wb: &WorldFeatures,
         nb: &PartNoise,
-        pair: FeaturePair,
+        kind: RelationKind,
         k: f64,
     ) -> bool {
-        // The angle first: most feature pairs of a scene are not even parallel. Each error
-        // against the mean of its directions' variances: at the observations, where the
-        // gate is applied, a part's uncertainty is alike in every direction.
-        let va = angle_variance(&wa.pose, na, self)
-            + angle_variance(&wb.pose, nb, self)
-            + SLACK_ANGLE_RAD.powi(2);
-        if self.angle > k * va.sqrt() {
-            return false;
-        }
-        let vo = offset_variance(&wa.pose, na, self, pair.kind)
-            + offset_variance(&wb.pose, nb, self, pair.kind)
+        let vo = offset_variance(&wa.pose, na, self, kind)
+            + offset_variance(&wb.pose, nb, self, kind)
             + SLACK_OFFSET_MM.powi(2);
         self.offset <= k * vo.sqrt()
     }
+}
+
+/// The largest angle (rad) the gate lets through between any feature of part a and
+/// feature `fb` of part b: k of its predicted deviation. The angle is judged first and
+/// apart, before the pair's other errors are worked out: most feature pairs of a scene
+/// are not even parallel. Against the mean of the directions' variances: at the
+/// observations, where the gate is applied, a part's uncertainty is alike in every
+/// direction.
+pub fn angle_gate(
+    wa: &WorldFeatures,
+    na: &PartNoise,
+    wb: &WorldFeatures,
+    nb: &PartNoise,
+    kind: RelationKind,
+    fb: usize,
+    k: f64,
+) -> f64 {
+    let dir = wb.get(kind, fb).dir;
+    let va = angle_variance(&wa.pose, na, &dir)
+        + angle_variance(&wb.pose, nb, &dir)
+        + SLACK_ANGLE_RAD.powi(2);
+    k * va.sqrt()
 }
 
 #[cfg(test)]

@@ -143,11 +143,18 @@ impl Graph {
         }
         let start = self.candidates.len();
         for kind in [RelationKind::Coplanar, RelationKind::Colinear] {
-            for fa in 0..world[a].count(kind) {
-                for fb in 0..world[b].count(kind) {
+            let (wa, wb, na, nb) = (&world[a], &world[b], &noise[a], &noise[b]);
+            let bounds: Vec<f64> = (0..wb.count(kind))
+                .map(|fb| errors::angle_gate(wa, na, wb, nb, kind, fb, ctx.gate_k))
+                .collect();
+            for fa in 0..wa.count(kind) {
+                for (fb, &bound) in bounds.iter().enumerate() {
                     let pair = FeaturePair { kind, fa, fb };
-                    let e = errors::pair_errors(&world[a], &world[b], pair);
-                    if e.within_gate(&world[a], &noise[a], &world[b], &noise[b], pair, ctx.gate_k) {
+                    if errors::pair_angle(wa, wb, pair) > bound {
+                        continue;
+                    }
+                    let e = errors::pair_errors(wa, wb, pair);
+                    if e.within_offset_gate(wa, na, wb, nb, kind, ctx.gate_k) {
                         self.candidates.push(Candidate { a, b, pair });
                     }
                 }

@@ -234,8 +234,9 @@ pub(super) fn relation_information(
     if other_exact {
         return ata / s2;
     }
-    match (utu + Matrix6::identity() * s2).try_inverse() {
-        Some(mid) => (ata - atu * mid * atu.transpose()) / s2,
+    // The middle matrix is symmetric positive definite: Cholesky, not an inverse.
+    match (utu + Matrix6::identity() * s2).cholesky() {
+        Some(mid) => (ata - atu * mid.solve(&atu.transpose())) / s2,
         None => Matrix6::zeros(),
     }
 }

@@ -22,10 +22,11 @@ use super::problem::Problem;
 use super::sparse::{csc_from_triplets, BlockSym, FactorCache};
 use crate::geometry::{Pose, RelationKind, Row};
 use crate::graph::Candidate;
+use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
-    DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
+    DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
 };
-use nalgebra::{DMatrix, DVector, RowVector6};
+use nalgebra::{DVector, RowVector6, SMatrix, SVector};
 
 /// A relation's residual below this (mm) counts as exact.
 pub const EXACT_MM: f64 = 1e-6;
@@ -73,11 +74,13 @@ struct Linearised {
     f: Vec<f64>,
 }
 
-/// Each relation's rows compressed to its rank by the eigendecomposition of their 12 × 12
-/// (6 × 6 against a fixed part) Gram matrix JᵀJ = V S² Vᵀ: compressed row k is s_k v_kᵀ
-/// and its residual u_kᵀ f = v_kᵀ Jᵀ f / s_k. Cheaper than an SVD of the m × 12 rows, and
-/// exact enough: a relation's constraining singular values are within a few orders of each
-/// other (lever arms of millimetres to centimetres), and the rest are zero.
+/// Each relation's rows compressed to its rank by a pivoted Cholesky factorisation of their
+/// 12 × 12 (6 × 6 against a fixed part) Gram matrix JᵀJ = L Lᵀ: the compressed rows are
+/// Lᵀ, and their residuals c solve L c = Jᵀ f. The least-squares problem and the QP's
+/// feasible set are those of the m sample rows. Exact enough: a relation's constraining
+/// directions are within a few orders of each other (lever arms of millimetres to
+/// centimetres), and the rest are zero. An eigendecomposition did the same at four times
+/// the cost (most of the refinement's time outside the QP).
 fn compress(p: &Problem, x: &[Pose], cons: &[Candidate]) -> Linearised {
     let mut out = Linearised {
         rows: Vec::new(),
@@ -88,54 +91,48 @@ fn compress(p: &Problem, x: &[Pose], cons: &[Candidate]) -> Linearised {
     for c in cons {
         rows.clear();
         p.relation_rows(c, x, &mut rows);
-        let blocks: Vec<(usize, bool)> = [(p.var[c.a], true), (p.var[c.b], false)]
-            .iter()
-            .filter_map(|(v, is_a)| v.map(|v| (v, *is_a)))
-            .collect();
-        let k = 6 * blocks.len();
-        let m = rows.len();
-        let mut jl = DMatrix::zeros(m, k);
-        let mut fl = DVector::zeros(m);
-        for (i, r) in rows.iter().enumerate() {
-            fl[i] = r.r;
-            for (bi, (_, is_a)) in blocks.iter().enumerate() {
-                let src = if *is_a { &r.ja } else { &r.jb };
-                for col in 0..6 {
-                    jl[(i, 6 * bi + col)] = src[col];
-                }
+        let mut vars = [None, None];
+        let mut k = 0;
+        for (v, is_a) in [(p.var[c.a], true), (p.var[c.b], false)] {
+            if let Some(v) = v {
+                vars[k / 6] = Some((v, is_a));
+                k += 6;
             }
         }
         if k == 0 {
             continue;
         }
+        // Jᵀ J and Jᵀ f accumulated row by row in fixed-size storage: this runs for every
+        // relation on every SQP step, and heap matrices were most of its time.
+        let mut gram = SMatrix::<f64, 12, 12>::zeros();
+        let mut jtf = SVector::<f64, 12>::zeros();
+        for r in &rows {
+            let mut j = SVector::<f64, 12>::zeros();
+            for (bi, (_, is_a)) in vars.iter().flatten().enumerate() {
+                let src = if *is_a { &r.ja } else { &r.jb };
+                for col in 0..6 {
+                    j[6 * bi + col] = src[col];
+                }
+            }
+            gram.ger(1.0, &j, &j, 1.0);
+            jtf.axpy(r.r, &j, 1.0);
+        }
         let rank_max = match c.kind() {
             RelationKind::Coplanar => 3,
             RelationKind::Colinear => 4,
         };
-        let gram = jl.tr_mul(&jl);
-        let jtf = jl.tr_mul(&fl);
-        let eig = nalgebra::SymmetricEigen::new(gram);
-        let mut order: Vec<usize> = (0..k).collect();
-        order.sort_by(|&i, &j| eig.eigenvalues[j].total_cmp(&eig.eigenvalues[i]));
-        let emax = eig.eigenvalues[order[0]].max(1e-300);
-        for &e_idx in order.iter().take(rank_max) {
-            let e = eig.eigenvalues[e_idx];
-            // Singular values below 1e-6 of the largest are rounding of the Gram matrix.
-            if e <= 1e-12 * emax {
-                break;
-            }
-            let s = e.sqrt();
-            let v = eig.eigenvectors.column(e_idx).into_owned();
+        let (factor, residual) = pivoted_cholesky(&mut gram, &jtf, k, rank_max);
+        for (l, r) in factor.iter().zip(&residual) {
             let row = out.f.len();
-            out.f.push(v.dot(&jtf) / s);
+            out.f.push(*r);
             let mut by_block = [(None, RowVector6::zeros()), (None, RowVector6::zeros())];
-            for (bi, (var, _)) in blocks.iter().enumerate() {
+            for (bi, (var, _)) in vars.iter().flatten().enumerate() {
                 for col in 0..6 {
-                    let val = s * v[6 * bi + col];
+                    let val = l[6 * bi + col];
                     by_block[bi].1[col] = val;
-                    if val != 0.0 {
-                        out.rows.push((row, 6 * var + col, val));
-                    }
+                    // Zeros too: the QP's sparsity pattern then stays that of the
+                    // relations, and its solver can be kept from one step to the next.
+                    out.rows.push((row, 6 * var + col, val));
                 }
                 by_block[bi].0 = Some(*var);
             }
@@ -144,6 +141,53 @@ fn compress(p: &Problem, x: &[Pose], cons: &[Candidate]) -> Linearised {
         }
     }
     out
+}
+
+/// The pivoted Cholesky factor G = L Lᵀ of a relation's k × k Gram matrix (k = 6 or 12),
+/// at most `rank_max` columns, stopping at pivots below 1e-12 of the first (rounding of
+/// the Gram matrix), and c with L c = Jᵀ f. Then ‖J δ + f‖² = ‖Lᵀ δ + c‖² + const: the
+/// columns of L are the compressed rows and c their residuals. `gram` is overwritten.
+fn pivoted_cholesky(
+    gram: &mut SMatrix<f64, 12, 12>,
+    jtf: &SVector<f64, 12>,
+    k: usize,
+    rank_max: usize,
+) -> (Vec<[f64; 12]>, Vec<f64>) {
+    let mut factor: Vec<[f64; 12]> = Vec::with_capacity(rank_max);
+    let mut pivots: Vec<usize> = Vec::with_capacity(rank_max);
+    let first = (0..k).map(|i| gram[(i, i)]).fold(0.0, f64::max);
+    while factor.len() < rank_max {
+        let Some((piv, d)) = (0..k)
+            .filter(|i| !pivots.contains(i))
+            .map(|i| (i, gram[(i, i)]))
+            .max_by(|a, b| a.1.total_cmp(&b.1))
+        else {
+            break;
+        };
+        if d <= 1e-12 * first || d <= 0.0 {
+            break;
+        }
+        let sd = d.sqrt();
+        let mut l = [0.0; 12];
+        for (i, li) in l.iter_mut().enumerate().take(k) {
+            *li = gram[(i, piv)] / sd;
+        }
+        // The Schur complement: what the next columns must still explain.
+        for i in 0..k {
+            for j in 0..k {
+                gram[(i, j)] -= l[i] * l[j];
+            }
+        }
+        pivots.push(piv);
+        factor.push(l);
+    }
+    // L is lower triangular on its pivot rows, in pivot order: forward substitution.
+    let mut residual = Vec::with_capacity(factor.len());
+    for (j, &pj) in pivots.iter().enumerate() {
+        let known: f64 = (0..j).map(|i| factor[i][pj] * residual[i]).sum();
+        residual.push((jtf[pj] - known) / factor[j][pj]);
+    }
+    (factor, residual)
 }
 
 fn residuals(p: &Problem, x: &[Pose], cons: &[Candidate]) -> Vec<f64> {
@@ -218,6 +262,58 @@ fn step_mm(p: &Problem, extents: &[f64], delta: &DVector<f64>) -> f64 {
         .fold(0.0, f64::max)
 }
 
+/// Clarabel's solver for the SQP's steps, kept while the QPs keep their sparsity pattern:
+/// the steps of one refinement usually do, and setting up the solver (equilibration,
+/// ordering, symbolic factorisation) cost more than solving a step.
+#[derive(Default)]
+struct Qp {
+    solver: Option<DefaultSolver<f64>>,
+    /// The pattern of P and A the solver was set up with.
+    pattern: (Vec<usize>, Vec<usize>, Vec<usize>, Vec<usize>),
+}
+
+impl Qp {
+    fn solve(
+        &mut self,
+        pm: &CscMatrix<f64>,
+        q: &[f64],
+        am: &CscMatrix<f64>,
+        b: &[f64],
+        settings: &DefaultSettings<f64>,
+    ) -> Option<DVector<f64>> {
+        let same = self.solver.is_some()
+            && self.pattern.0 == pm.colptr
+            && self.pattern.1 == pm.rowval
+            && self.pattern.2 == am.colptr
+            && self.pattern.3 == am.rowval;
+        let updated = same
+            && self.solver.as_mut().is_some_and(|s| {
+                s.update_P(&pm.nzval).is_ok()
+                    && s.update_q(&q.to_vec()).is_ok()
+                    && s.update_A(&am.nzval).is_ok()
+                    && s.update_b(&b.to_vec()).is_ok()
+            });
+        if !updated {
+            let cones = [SupportedConeT::ZeroConeT(am.m)];
+            self.solver = DefaultSolver::new(pm, q, am, b, &cones, settings.clone()).ok();
+            self.pattern = (
+                pm.colptr.clone(),
+                pm.rowval.clone(),
+                am.colptr.clone(),
+                am.rowval.clone(),
+            );
+        }
+        let solver = self.solver.as_mut()?;
+        solver.solve();
+        match solver.solution.status {
+            SolverStatus::Solved | SolverStatus::AlmostSolved => {
+                Some(DVector::from_column_slice(&solver.solution.x))
+            }
+            _ => None,
+        }
+    }
+}
+
 /// Solve eq. 10 from `x0` with `cons` as equality constraints.
 pub fn refine(p: &Problem, x0: &[Pose], cons: &[Candidate], max_iter: usize) -> Refined {
     let n = 6 * p.nvars;
@@ -245,6 +341,7 @@ pub fn refine(p: &Problem, x0: &[Pose], cons: &[Candidate], max_iter: usize) -> 
         .tol_gap_abs(QP_TOL)
         .tol_gap_rel(QP_TOL)
         .tol_feas(QP_TOL)
+        .presolve_enable(false)
         .build()
         .expect("valid clarabel settings");
     let extents: Vec<f64> = (0..p.n()).map(|i| extent(p, i)).collect();
@@ -260,6 +357,7 @@ pub fn refine(p: &Problem, x0: &[Pose], cons: &[Candidate], max_iter: usize) -> 
     let mut history: Vec<f64> = Vec::new();
     let mut last_step = f64::INFINITY;
     let mut factor = FactorCache::default();
+    let mut qp = Qp::default();
     for _ in 0..max_iter {
         iterations += 1;
         let lin = compress(p, &x, cons);
@@ -281,20 +379,7 @@ pub fn refine(p: &Problem, x0: &[Pose], cons: &[Candidate], max_iter: usize) -> 
         for &(r, c, v) in &lin.rows {
             b[r] += v * dc[c];
         }
-        let cones = [SupportedConeT::ZeroConeT(m)];
-        let solved = match DefaultSolver::new(&pm, q.as_slice(), &am, &b, &cones, settings.clone())
-        {
-            Ok(mut solver) => {
-                solver.solve();
-                match solver.solution.status {
-                    SolverStatus::Solved | SolverStatus::AlmostSolved => {
-                        Some(DVector::from_vec(solver.solution.x.clone()))
-                    }
-                    _ => None,
-                }
-            }
-            Err(_) => None,
-        };
+        let solved = qp.solve(&pm, q.as_slice(), &am, &b, &settings);
         // Without a QP solution the restoration step alone keeps the iterates feasible,
         // but says nothing of optimality: such a step never ends the SQP.
         let qp_solved = solved.is_some();
@@ -354,5 +439,46 @@ pub fn refine(p: &Problem, x0: &[Pose], cons: &[Candidate], max_iter: usize) -> 
         converged,
         max_residual: max,
         iterations,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Compressed rows must keep the least-squares problem of the sample rows: for a rank-3
+    /// set of 8 rows on 12 unknowns, ‖J δ + f‖² − ‖Lᵀ δ + c‖² is one constant for every δ.
+    #[test]
+    fn compressed_rows_keep_the_least_squares_problem() {
+        // Entries from a fixed pseudo-random sequence (sines of one progression are rank 2).
+        let hash = |k: usize| ((k * 7919 + 104_729) % 1009) as f64 / 1009.0 - 0.5;
+        let a = nalgebra::SMatrix::<f64, 8, 3>::from_fn(|i, j| hash(i * 3 + j));
+        let b = nalgebra::SMatrix::<f64, 3, 12>::from_fn(|i, j| hash(100 + i * 12 + j));
+        let j = a * b;
+        // f in J's column space, as sample residuals of a relation are to first order.
+        let f = j * SVector::<f64, 12>::from_fn(|i, _| 0.1 * i as f64 - 0.4);
+        let mut gram = j.transpose() * j;
+        let jtf = j.transpose() * f;
+        let (factor, c) = pivoted_cholesky(&mut gram, &jtf, 12, 4);
+        assert_eq!(factor.len(), 3, "the rank is found, not the cap");
+        let compressed = |d: &SVector<f64, 12>| {
+            factor
+                .iter()
+                .zip(&c)
+                .map(|(l, ci)| {
+                    (l.iter().zip(d.iter()).map(|(x, y)| x * y).sum::<f64>() + ci).powi(2)
+                })
+                .sum::<f64>()
+        };
+        let full = |d: &SVector<f64, 12>| (j * d + f).norm_squared();
+        let base = full(&SVector::zeros()) - compressed(&SVector::zeros());
+        for k in 0..5 {
+            let d = SVector::<f64, 12>::from_fn(|i, _| ((k * 12 + i) as f64 * 1.3).sin());
+            let gap = full(&d) - compressed(&d);
+            assert!(
+                (gap - base).abs() < 1e-9 * full(&d).max(1.0),
+                "{gap} vs {base}"
+            );
+        }
     }
 }

@@ -241,15 +241,44 @@ impl BlockSym {
     }
 }
 
-/// CSC matrix from (row, column, value) triplets; repeated entries are summed.
+/// CSC matrix from (row, column, value) triplets; repeated entries are summed, explicit
+/// zeros kept. A counting sort by column: clarabel's own constructor sorts the triplets,
+/// a tenth of a 9-part refinement.
 pub fn csc_from_triplets(m: usize, n: usize, trip: &[(usize, usize, f64)]) -> CscMatrix<f64> {
-    CscMatrix::new_from_triplets(
-        m,
-        n,
-        trip.iter().map(|t| t.0).collect(),
-        trip.iter().map(|t| t.1).collect(),
-        trip.iter().map(|t| t.2).collect(),
-    )
+    let mut colptr = vec![0usize; n + 1];
+    for t in trip {
+        colptr[t.1 + 1] += 1;
+    }
+    for j in 0..n {
+        colptr[j + 1] += colptr[j];
+    }
+    let mut next = colptr.clone();
+    let mut entries = vec![(0usize, 0.0); trip.len()];
+    for &(r, c, v) in trip {
+        entries[next[c]] = (r, v);
+        next[c] += 1;
+    }
+    let (mut rowval, mut nzval) = (
+        Vec::with_capacity(trip.len()),
+        Vec::with_capacity(trip.len()),
+    );
+    let mut out_ptr = vec![0usize; n + 1];
+    for j in 0..n {
+        let col = &mut entries[colptr[j]..colptr[j + 1]];
+        if !col.is_sorted_by_key(|e| e.0) {
+            col.sort_by_key(|e| e.0);
+        }
+        for &(r, v) in col.iter() {
+            if rowval.len() > out_ptr[j] && rowval.last() == Some(&r) {
+                *nzval.last_mut().expect("a value per row") += v;
+            } else {
+                rowval.push(r);
+                nzval.push(v);
+            }
+        }
+        out_ptr[j + 1] = rowval.len();
+    }
+    CscMatrix::new(m, n, out_ptr, rowval, nzval)
 }
 
 #[cfg(test)]
@@ -287,6 +316,31 @@ mod tests {
             dense[(k, k)] += 0.1 * (1.0 + dense[(k, k)]) + 1e-9;
         }
         assert!((dense * &x - &b).norm() < 1e-9, "{nblocks} blocks");
+    }
+
+    #[test]
+    fn triplets_become_the_csc_clarabel_builds() {
+        // Out of order, a repeated entry and an explicit zero.
+        let trip = [
+            (2, 1, 1.5),
+            (0, 1, -2.0),
+            (1, 0, 0.0),
+            (2, 1, 0.25),
+            (0, 3, 4.0),
+            (3, 0, 1.0),
+        ];
+        let ours = csc_from_triplets(4, 4, &trip);
+        let theirs = CscMatrix::new_from_triplets(
+            4,
+            4,
+            trip.iter().map(|t| t.0).collect(),
+            trip.iter().map(|t| t.1).collect(),
+            trip.iter().map(|t| t.2).collect(),
+        );
+        assert_eq!(ours.colptr, theirs.colptr);
+        assert_eq!(ours.rowval, theirs.rowval);
+        assert_eq!(ours.nzval, theirs.nzval);
+        assert_eq!(ours.nzval, vec![0.0, 1.0, -2.0, 1.75, 4.0]);
     }
 
     #[test]
