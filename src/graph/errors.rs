@@ -314,12 +314,11 @@ impl PairErrors {
                 let m = s.cross(&pose.rotation.inverse_transform_vector(d));
                 RowVector6::new(d.x, d.y, d.z, m.x, m.y, m.z)
             };
-            let rot = |i: usize, j: usize| {
-                let r = n.cov.fixed_view::<3, 3>(3, 3);
-                (l[i].transpose() * r * l[j])[(0, 0)]
-            };
+            // Each left product once: this runs for every candidate judged.
+            let r = n.cov.fixed_view::<3, 3>(3, 3);
+            let lr = [l[0].transpose() * r, l[1].transpose() * r];
             for (i, j) in [(0, 0), (0, 1), (1, 1)] {
-                let v = rot(i, j);
+                let v = (lr[i] * l[j])[(0, 0)];
                 ca[i][j] += v;
                 if i != j {
                     ca[j][i] += v;
@@ -329,8 +328,9 @@ impl PairErrors {
                 RelationKind::Coplanar => co_plane += quad(&row(&self.dir), &n.cov),
                 RelationKind::Colinear => {
                     let g = [row(&e1), row(&e2)];
+                    let gc = [g[0] * n.cov, g[1] * n.cov];
                     for (i, j) in [(0, 0), (0, 1), (1, 1)] {
-                        let v = (g[i] * n.cov * g[j].transpose())[(0, 0)];
+                        let v = (gc[i] * g[j].transpose())[(0, 0)];
                         co[i][j] += v;
                         if i != j {
                             co[j][i] += v;

@@ -5,16 +5,15 @@
 
 use super::classify::{classify, Prior};
 use super::gain::{
-    gain_of, gains, information, observation_noise, posterior_sum, relation_information, tau,
-    CovFactor, Gain, Posterior,
+    covariance, gain_of, gains, information, observation_noise, posterior_sum,
+    relation_information, tau, CovFactor, Gain, Posterior,
 };
 use super::mstep::{m_step, m_step_capped};
 use super::problem::Problem;
 use super::Options;
 use crate::geometry::{Pose, RelationKind, Row};
-use crate::graph::errors::{pair_errors, PartNoise, WorldFeatures};
+use crate::graph::errors::{pair_errors, PairErrors, PartNoise, WorldFeatures};
 use crate::graph::{Candidate, CompatCache, Graph};
-use nalgebra::Matrix6;
 
 /// The state of CEM: candidates, current poses and classification, the relations the
 /// repair has banned, and those a hypothesis holds on (`solids`).
@@ -128,7 +127,7 @@ pub fn admit(
     for j in touched {
         if let Some(post) = s.noise[j].as_mut() {
             post.noise = PartNoise {
-                cov: post.info.try_inverse().unwrap_or_else(Matrix6::zeros),
+                cov: covariance(&post.info),
             };
         }
     }
@@ -262,15 +261,19 @@ pub(super) fn enter_part(
         p.relation_rows(&rels[0], x, &mut rows);
         info += relation_information(&rows, rels[0].a == k, &factors[other], opts.sigma_rel);
     }
+    // Each open candidate's errors at the current poses, kept while part k stays where it
+    // is: taking an implied relation sharpens the part but does not move it.
+    let mut errors: Vec<Option<PairErrors>> = vec![None; mine.len()];
     loop {
         let wk = WorldFeatures::new(p.type_of(k), &x[k]);
         let nk = PartNoise {
-            cov: info.try_inverse().unwrap_or_else(Matrix6::zeros),
+            cov: covariance(&info),
         };
         // The candidate with the most evidence, and its decision.
         let mut best: Option<(usize, f64, f64)> = None;
         let mut still_open = Vec::with_capacity(mine.len());
-        for &c in &mine {
+        let mut still_errors = Vec::with_capacity(mine.len());
+        for (&c, e) in mine.iter().zip(errors.drain(..)) {
             if taken.contains(&c)
                 || (prior != Prior::Independent && taken.iter().any(|&t| graph.contradicts(c, t)))
             {
@@ -284,7 +287,7 @@ pub(super) fn enter_part(
             } else {
                 (wj, &others[j], &wk, &nk)
             };
-            let e = pair_errors(wa, wb, cand.pair);
+            let e = e.unwrap_or_else(|| pair_errors(wa, wb, cand.pair));
             let gain = gain_of(p, &e, wa, na, wb, nb, cand, None, opts);
             if gain.evidence > 0.0 && best.is_none_or(|b| gain.evidence > b.1) {
                 best = Some((c, gain.evidence, gain.decision));
@@ -293,13 +296,15 @@ pub(super) fn enter_part(
             // deviation now will not come back within it: stop judging it.
             if gain.evidence > -tau(opts, cand.kind()) {
                 still_open.push(c);
+                still_errors.push(Some(e));
             }
         }
         mine = still_open;
+        errors = still_errors;
         let Some((c, _, gain)) = best else { break };
         if gain <= 0.0 {
             // Not worth its prior (`gain_of`); the refit could only lower it further.
-            mine.retain(|&d| d != c);
+            drop_open(&mut mine, &mut errors, c);
             continue;
         }
         taken.push(c);
@@ -328,11 +333,13 @@ pub(super) fn enter_part(
         if refitted_gain(r, k, (&wk, &nk), (wj, &others[j]), gain, moved) <= 0.0 {
             taken.pop();
             on[c] = false;
-            mine.retain(|&d| d != c);
+            drop_open(&mut mine, &mut errors, c);
             continue;
         }
         fitted = cons;
         x[k] = xs[k];
+        // Part k moved: every candidate's errors are worked out again.
+        errors.fill(None);
         info = information(p, k);
         for r in &rels {
             rows.clear();
@@ -340,6 +347,14 @@ pub(super) fn enter_part(
             let other = if r.a == k { r.b } else { r.a };
             info += relation_information(&rows, r.a == k, &factors[other], opts.sigma_rel);
         }
+    }
+}
+
+/// Candidate `c` is no longer open: dropped with its errors.
+fn drop_open(mine: &mut Vec<usize>, errors: &mut Vec<Option<PairErrors>>, c: usize) {
+    if let Some(at) = mine.iter().position(|&d| d == c) {
+        mine.remove(at);
+        errors.remove(at);
     }
 }
 
@@ -537,7 +552,7 @@ fn repair(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use nalgebra::RowVector6;
+    use nalgebra::{Matrix6, RowVector6};
 
     #[test]
     fn relation_information_matches_the_direct_formula() {

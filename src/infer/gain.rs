@@ -241,6 +241,16 @@ pub(super) fn relation_information(
     }
 }
 
+/// The covariance of a pose information matrix: by Cholesky, as information is
+/// symmetric positive definite (the observation's is), with an LU inverse for one
+/// rounded out of it; zeros if singular. Inverting these is much of CEM's time.
+pub(super) fn covariance(info: &Matrix6<f64>) -> Matrix6<f64> {
+    match info.cholesky() {
+        Some(c) => c.inverse(),
+        None => info.try_inverse().unwrap_or_else(Matrix6::zeros),
+    }
+}
+
 /// A square-root factor L of a part's pose covariance (Σ = L Lᵀ); None for an exact pose.
 #[derive(Debug, Clone, Copy)]
 pub struct CovFactor(pub(super) Option<Matrix6<f64>>);
@@ -294,7 +304,7 @@ pub fn gains(
         *by_group.entry((c.b, g)).or_insert_with(Matrix6::zeros) += ib;
         own.insert(k, (ia, ib));
     }
-    let cov_of = |info: &Matrix6<f64>| info.try_inverse().unwrap_or_else(Matrix6::zeros);
+    let cov_of = covariance;
     let base: Vec<PartNoise> = (0..p.n())
         .map(|i| {
             if p.var[i].is_some() {
@@ -391,7 +401,7 @@ pub(super) fn posterior_sum(
         info: total,
         last,
         noise: PartNoise {
-            cov: total.try_inverse().unwrap_or_else(Matrix6::zeros),
+            cov: covariance(&total),
         },
     }
 }
@@ -422,7 +432,7 @@ pub(super) fn posterior(
         .map(|i| {
             if p.var[i].is_some() {
                 PartNoise {
-                    cov: total[i].try_inverse().unwrap_or_else(Matrix6::zeros),
+                    cov: covariance(&total[i]),
                 }
             } else {
                 PartNoise::fixed()
