@@ -470,6 +470,7 @@ fn repair(
     opts: &Options,
 ) {
     const MAX_UNITS: usize = 48;
+    let mut pins_hold: Option<bool> = None;
     loop {
         let unsatisfied: Vec<usize> = (0..on.len())
             .filter(|&k| {
@@ -478,6 +479,24 @@ fn repair(
             .collect();
         if unsatisfied.is_empty() {
             return;
+        }
+        // Pinned relations are never dropped: when they cannot hold together even on
+        // their own, no relation the repair could drop would let them, and it would only
+        // drop one unit after another (on t7, 24 rounds of dozens of fits each).
+        if unsatisfied.iter().any(|&k| pinned[k]) {
+            let pins = *pins_hold.get_or_insert_with(|| {
+                let pins: Vec<Candidate> = (0..on.len())
+                    .filter(|&k| on[k] && pinned[k])
+                    .map(|k| graph.candidates[k])
+                    .collect();
+                let mut xs = x.clone();
+                m_step(p, &mut xs, &pins, opts.sigma_rel, 30);
+                pins.iter()
+                    .all(|c| p.relation_residual(c, &xs) <= opts.inconsistent_mm)
+            });
+            if !pins {
+                return;
+            }
         }
         let mut parts: Vec<usize> = unsatisfied
             .iter()
@@ -553,6 +572,49 @@ fn repair(
 mod tests {
     use super::*;
     use nalgebra::{Matrix6, RowVector6};
+
+    /// Two pinned relations that contradict each other cannot be mended by dropping any
+    /// other: the repair leaves the rest alone instead of banning one unit after another.
+    #[test]
+    fn the_repair_bans_nothing_around_pinned_relations_that_cannot_hold() {
+        let cat = crate::catalog::parse_catalog(
+            include_str!("../../config/parts.toml"),
+            "config/parts.toml",
+        )
+        .unwrap();
+        let tasks = crate::eval::tasks::paper_tasks(&cat).unwrap();
+        let p = Problem::new(&cat, &tasks[0].scene);
+        let noise = observation_noise(&p);
+        let mut cache = CompatCache::new();
+        let graph = crate::graph::build(&cat, p.scene, &p.obs, &noise, 5.0, &mut cache);
+        let n = graph.candidates.len();
+        // A contradicting pair of one part pair, and a relation of the same pair that
+        // contradicts neither.
+        let (c1, c2) = (0..n)
+            .flat_map(|i| (i + 1..n).map(move |j| (i, j)))
+            .find(|&(i, j)| graph.contradicts(i, j))
+            .expect("a contradicting pair");
+        let other = (0..n)
+            .find(|&k| {
+                k != c1
+                    && k != c2
+                    && graph.group_of[k] == graph.group_of[c1]
+                    && !graph.contradicts(k, c1)
+                    && !graph.contradicts(k, c2)
+            })
+            .expect("a third relation");
+        let (mut on, mut pinned, mut banned) = (vec![false; n], vec![false; n], vec![false; n]);
+        for k in [c1, c2, other] {
+            on[k] = true;
+        }
+        pinned[c1] = true;
+        pinned[c2] = true;
+        let mut x = p.obs.clone();
+        let opts = Options::default();
+        repair(&p, &graph, &mut x, &mut on, &mut banned, &pinned, &opts);
+        assert!(banned.iter().all(|b| !b), "banned {:?}", banned);
+        assert!(on[other]);
+    }
 
     #[test]
     fn relation_information_matches_the_direct_formula() {
