@@ -234,21 +234,17 @@ pub(super) fn relation_information(
     if other_exact {
         return ata / s2;
     }
-    // The middle matrix is symmetric positive definite: Cholesky, not an inverse.
-    match (utu + Matrix6::identity() * s2).cholesky() {
-        Some(mid) => (ata - atu * mid.solve(&atu.transpose())) / s2,
+    match (utu + Matrix6::identity() * s2).try_inverse() {
+        Some(mid) => (ata - atu * mid * atu.transpose()) / s2,
         None => Matrix6::zeros(),
     }
 }
 
-/// The covariance of a pose information matrix: by Cholesky, as information is
-/// symmetric positive definite (the observation's is), with an LU inverse for one
-/// rounded out of it; zeros if singular. Inverting these is much of CEM's time.
+/// The covariance of a pose information matrix (zeros if singular), in one place. By LU:
+/// a Cholesky inverse took fewer instructions but more time (nalgebra's triangular solves
+/// divide at every entry), 8 % of a 100-part solve and 15 % of an incremental add.
 pub(super) fn covariance(info: &Matrix6<f64>) -> Matrix6<f64> {
-    match info.cholesky() {
-        Some(c) => c.inverse(),
-        None => info.try_inverse().unwrap_or_else(Matrix6::zeros),
-    }
+    info.try_inverse().unwrap_or_else(Matrix6::zeros)
 }
 
 /// A square-root factor L of a part's pose covariance (Σ = L Lᵀ); None for an exact pose.
