@@ -270,7 +270,7 @@ pub(super) fn enter_part(
             cov: covariance(&info),
         };
         // The candidate with the most evidence, and its decision.
-        let mut best: Option<(usize, f64, f64)> = None;
+        let mut best: Option<(usize, f64, f64, PairErrors)> = None;
         let mut still_open = Vec::with_capacity(mine.len());
         let mut still_errors = Vec::with_capacity(mine.len());
         for (&c, e) in mine.iter().zip(errors.drain(..)) {
@@ -290,7 +290,7 @@ pub(super) fn enter_part(
             let e = e.unwrap_or_else(|| pair_errors(wa, wb, cand.pair));
             let gain = gain_of(p, &e, wa, na, wb, nb, cand, None, opts);
             if gain.evidence > 0.0 && best.is_none_or(|b| gain.evidence > b.1) {
-                best = Some((c, gain.evidence, gain.decision));
+                best = Some((c, gain.evidence, gain.decision, e));
             }
             // Each relation taken only sharpens the part, so a candidate far outside its
             // deviation now will not come back within it: stop judging it.
@@ -301,7 +301,9 @@ pub(super) fn enter_part(
         }
         mine = still_open;
         errors = still_errors;
-        let Some((c, _, gain)) = best else { break };
+        let Some((c, _, gain, best_errors)) = best else {
+            break;
+        };
         if gain <= 0.0 {
             // Not worth its prior (`gain_of`); the refit could only lower it further.
             drop_open(&mut mine, &mut errors, c);
@@ -330,7 +332,8 @@ pub(super) fn enter_part(
         let wj = world[j].as_ref().expect("active part");
         let moved =
             p.obs_residual(k, &xs[k]).0.norm_squared() - p.obs_residual(k, &x[k]).0.norm_squared();
-        if refitted_gain(r, k, (&wk, &nk), (wj, &others[j]), gain, moved) <= 0.0 {
+        let judged = (&wk, &nk, wj, &others[j]);
+        if refitted_gain(r, k, &best_errors, judged, gain, moved) <= 0.0 {
             taken.pop();
             on[c] = false;
             drop_open(&mut mine, &mut errors, c);
@@ -366,18 +369,17 @@ fn drop_open(mine: &mut Vec<usize>, errors: &mut Vec<Option<PairErrors>>, c: usi
 /// flush with a block's top 14 mm above as to resting on the table. The refit shows what
 /// taking the relation costs the part's observation. Where that cost exceeds the
 /// prediction, the predicted penalty (judged with both parts' noise) is scaled up by the
-/// same ratio.
+/// same ratio. `e` is the candidate's errors at the poses before the refit, as judged.
 fn refitted_gain(
     r: &Candidate,
     k: usize,
-    (wk, nk): (&WorldFeatures, &PartNoise),
-    (wj, nj): (&WorldFeatures, &PartNoise),
+    e: &PairErrors,
+    (wk, nk, wj, nj): (&WorldFeatures, &PartNoise, &WorldFeatures, &PartNoise),
     gain: f64,
     moved: f64,
 ) -> f64 {
     let fixed = PartNoise::fixed();
     let (wa, wb) = if r.a == k { (wk, wj) } else { (wj, wk) };
-    let e = pair_errors(wa, wb, r.pair);
     let judged = |n_k: &PartNoise, n_j: &PartNoise| {
         let n = if r.a == k {
             e.normalised(wa, n_k, wb, n_j, r.kind())

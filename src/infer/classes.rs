@@ -25,6 +25,15 @@ fn find(parent: &mut [usize], i: usize) -> usize {
     r
 }
 
+/// Joins the classes of a and b, under the smaller root: classes keep the order in which
+/// their first features were met.
+fn union(parent: &mut [usize], a: usize, b: usize) {
+    let (ra, rb) = (find(parent, a), find(parent, b));
+    if ra != rb {
+        parent[ra.max(rb)] = ra.min(rb);
+    }
+}
+
 /// Whether two features (part, kind, feature) are in one class of the relations `rels`:
 /// joined through any chain of them, so that a relation between the two is implied.
 pub(super) fn connected(
@@ -47,10 +56,7 @@ pub(super) fn connected(
         }
         let a = id((c.a, c.pair.kind, c.pair.fa), &mut parent);
         let b = id((c.b, c.pair.kind, c.pair.fb), &mut parent);
-        let (ra, rb) = (find(&mut parent, a), find(&mut parent, b));
-        if ra != rb {
-            parent[ra.max(rb)] = ra.min(rb);
-        }
+        union(&mut parent, a, b);
     }
     find(&mut parent, f) == find(&mut parent, t)
 }
@@ -74,10 +80,7 @@ pub fn spanning(p: &Problem, chosen: &[Candidate]) -> Vec<Candidate> {
     }
     let mut parent: Vec<usize> = (0..nodes.len()).collect();
     for &(a, b) in &edges {
-        let (ra, rb) = (find(&mut parent, a), find(&mut parent, b));
-        if ra != rb {
-            parent[ra.max(rb)] = ra.min(rb);
-        }
+        union(&mut parent, a, b);
     }
     let mut classes: IndexMap<usize, Vec<usize>> = IndexMap::default();
     for i in 0..nodes.len() {
