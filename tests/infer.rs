@@ -519,6 +519,20 @@ fn a_ring_put_down_between_a_slabs_slots_is_not_taken_into_one() {
     }
 }
 
+/// The second kit's k2_mixed at N2 (seed 3103): the pin, its collar on the upper block and
+/// its shaft in the block's bore, was taken 4 mm high, its end standing on the lower
+/// block's top over that block's bore. A shaft's end over a hole it fits holds nothing up
+/// (`graph::contact::shaft_end_over_hole`): the pin is then unsupported, and the search
+/// finds its collar on the block.
+#[test]
+fn a_shaft_end_over_a_bore_holds_nothing_up() {
+    let cat = kit2();
+    let tasks = kit2_tasks(&cat).unwrap();
+    let (_, truth, o) = ag_run(&cat, &tasks, "k2_mixed", 2.0, 3103, &Options::default());
+    assert!(o.converged);
+    assert_eq!(f_measure(&o.relations, &truth).0, 1.0);
+}
+
 /// The second kit's k2_mixed at N2 (seed 3102) and N4 (3303, 3304): the ring on the slab
 /// was still taken into a slot, or flush with the slab's wrong face, at a decision the
 /// errors linearised at admission put above nothing. Held there, it drags the slab along,

@@ -108,6 +108,35 @@ pub fn shafts(ta: &PartType, fa: usize, tb: &PartType, fb: usize) -> (Vec<usize>
     )
 }
 
+/// Whether plane `fp` of type a is the end face of a shaft along a's axis `fa` that fits the
+/// hole along axis `fb` of type b (`shafts`): a face across the axis lying within the
+/// shaft's cylinder. Such a face, set on the face the hole opens in, stands over the hole:
+/// the shaft would slide in, so it holds nothing up. A collar or a head, wider than the
+/// shaft, rests on the hole's rim. The catalogue gives no hole's width: a shaft is taken
+/// to fit a hole it is coaxial with where `shafts` says it may.
+pub fn shaft_end_over_hole(ta: &PartType, fa: usize, fp: usize, tb: &PartType, fb: usize) -> bool {
+    let (sa, _) = shafts(ta, fa, tb, fb);
+    let Some(&shaft) = sa.first() else {
+        return false;
+    };
+    let (axis, plane) = (&ta.axes[fa], &ta.planes[fp]);
+    if plane.normal.dot(&axis.direction).abs() < 0.99 {
+        return false;
+    }
+    let r = cylinder_radius(ta, shaft);
+    // Only a shaft with something wider on it (a pin's collar, a screw's head): a part
+    // that is one cylinder (a ring, a washer) is not known to be narrower than the hole,
+    // only than the material around it.
+    let shouldered = coaxial_to(ta, fa)
+        .iter()
+        .any(|&c| cylinder_radius(ta, c) > r + 1e-6);
+    shouldered
+        && plane.samples.iter().all(|q| {
+            let w = q - axis.point;
+            (w - axis.direction.into_inner() * axis.direction.dot(&w)).norm() <= r + 1e-6
+        })
+}
+
 /// `world_from_b` moved the least that makes feature `pair.fb` of b line up with `pair.fa`
 /// of a (directions aligned about b's feature centroid, then the offset removed).
 fn aligned_pose(wa: &WorldFeatures, wb: &WorldFeatures, pair: FeaturePair) -> Pose {

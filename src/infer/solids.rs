@@ -36,7 +36,7 @@ use super::cem::{chosen, enter_part, relieve, settle, CemOutcome};
 use super::{finish_ag, Options, Outcome, Prior, Problem};
 use crate::geometry::solid::{part_solids, penetration, touching, Solid, CONTACT_MM};
 use crate::geometry::{Pose, RelationKind};
-use crate::graph::contact::shafts;
+use crate::graph::contact::{shaft_end_over_hole, shafts};
 use crate::graph::Candidate;
 
 /// Deeper than this, two solids sink into each other (formats.md §1 counts 0.5 mm as
@@ -256,6 +256,24 @@ pub fn unsupported(p: &Problem, x: &[Pose], rels: &[Candidate]) -> Vec<usize> {
     };
     // Part j was there when part i was let go of: a later part under it holds nothing up.
     let before = |i: usize, j: usize| p.var[j].is_none() || j < i;
+    // Plane `fp` of part a is a shaft's end, coaxial with a hole of b it fits.
+    let over_hole = |a: usize, fp: usize, b: usize| {
+        rels.iter().any(|r| {
+            r.kind() == RelationKind::Colinear
+                && ((r.a == a
+                    && r.b == b
+                    && shaft_end_over_hole(p.type_of(a), r.pair.fa, fp, p.type_of(b), r.pair.fb))
+                    || (r.b == a
+                        && r.a == b
+                        && shaft_end_over_hole(
+                            p.type_of(a),
+                            r.pair.fb,
+                            fp,
+                            p.type_of(b),
+                            r.pair.fa,
+                        )))
+        })
+    };
     for c in rels {
         match c.kind() {
             RelationKind::Coplanar => {
@@ -263,9 +281,11 @@ pub fn unsupported(p: &Problem, x: &[Pose], rels: &[Candidate]) -> Vec<usize> {
                 // bottom level with a washer's top at the other end of the slat rests on
                 // nothing.
                 // And only a part that was there first (`before`).
+                // And not a shaft's end over the hole it fits (`shaft_end_over_hole`).
                 if rests_on(p, x, c.a, c.pair.fa, c.b, c.pair.fb)
                     && !held[c.a]
                     && before(c.a, c.b)
+                    && !over_hole(c.a, c.pair.fa, c.b)
                     && touch(c.a, c.b)
                 {
                     held[c.a] = true;
@@ -273,6 +293,7 @@ pub fn unsupported(p: &Problem, x: &[Pose], rels: &[Candidate]) -> Vec<usize> {
                 if rests_on(p, x, c.b, c.pair.fb, c.a, c.pair.fa)
                     && !held[c.b]
                     && before(c.b, c.a)
+                    && !over_hole(c.b, c.pair.fb, c.a)
                     && touch(c.a, c.b)
                 {
                     held[c.b] = true;
