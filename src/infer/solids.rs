@@ -38,6 +38,7 @@ use crate::geometry::solid::{part_solids, penetration, touching, Solid, CONTACT_
 use crate::geometry::{Pose, RelationKind};
 use crate::graph::contact::{shaft_end_over_hole, shafts};
 use crate::graph::Candidate;
+use std::collections::HashMap;
 
 /// Deeper than this, two solids sink into each other (formats.md §1 counts 0.5 mm as
 /// contact; the rest allows for relative poses not fixed by any relation).
@@ -256,22 +257,23 @@ pub fn unsupported(p: &Problem, x: &[Pose], rels: &[Candidate]) -> Vec<usize> {
     };
     // Part j was there when part i was let go of: a later part under it holds nothing up.
     let before = |i: usize, j: usize| p.var[j].is_none() || j < i;
-    // Plane `fp` of part a is a shaft's end, coaxial with a hole of b it fits.
+    // Plane `fp` of part a is a shaft's end, coaxial with a hole of b it fits. The axes
+    // each part pair shares, gathered once: large scenes have thousands of relations.
+    let mut shared_axes: HashMap<(usize, usize), Vec<(usize, usize)>> = HashMap::new();
+    for r in rels.iter().filter(|r| r.kind() == RelationKind::Colinear) {
+        shared_axes
+            .entry((r.a, r.b))
+            .or_default()
+            .push((r.pair.fa, r.pair.fb));
+        shared_axes
+            .entry((r.b, r.a))
+            .or_default()
+            .push((r.pair.fb, r.pair.fa));
+    }
     let over_hole = |a: usize, fp: usize, b: usize| {
-        rels.iter().any(|r| {
-            r.kind() == RelationKind::Colinear
-                && ((r.a == a
-                    && r.b == b
-                    && shaft_end_over_hole(p.type_of(a), r.pair.fa, fp, p.type_of(b), r.pair.fb))
-                    || (r.b == a
-                        && r.a == b
-                        && shaft_end_over_hole(
-                            p.type_of(a),
-                            r.pair.fb,
-                            fp,
-                            p.type_of(b),
-                            r.pair.fa,
-                        )))
+        shared_axes.get(&(a, b)).is_some_and(|axes| {
+            axes.iter()
+                .any(|&(fa, fb)| shaft_end_over_hole(p.type_of(a), fa, fp, p.type_of(b), fb))
         })
     };
     for c in rels {
