@@ -210,7 +210,7 @@ pub(super) fn enter_part(
     prior: Prior,
     opts: &Options,
 ) {
-    let mut mine: Vec<usize> = graph
+    let mine: Vec<usize> = graph
         .of_part(k)
         .iter()
         .copied()
@@ -261,9 +261,10 @@ pub(super) fn enter_part(
         p.relation_rows(&rels[0], x, &mut rows);
         info += relation_information(&rows, rels[0].a == k, &factors[other], opts.sigma_rel);
     }
-    // Each open candidate's errors at the current poses, kept while part k stays where it
-    // is: taking an implied relation sharpens the part but does not move it.
-    let mut errors: Vec<Option<PairErrors>> = vec![None; mine.len()];
+    // The open candidates, each with its errors at the current poses once worked out, kept
+    // while part k stays where it is: taking an implied relation sharpens the part but does
+    // not move it.
+    let mut open: Vec<(usize, Option<PairErrors>)> = mine.iter().map(|&c| (c, None)).collect();
     loop {
         let wk = WorldFeatures::new(p.type_of(k), &x[k]);
         let nk = PartNoise {
@@ -271,9 +272,8 @@ pub(super) fn enter_part(
         };
         // The candidate with the most evidence, and its decision.
         let mut best: Option<(usize, f64, f64, PairErrors)> = None;
-        let mut still_open = Vec::with_capacity(mine.len());
-        let mut still_errors = Vec::with_capacity(mine.len());
-        for (&c, e) in mine.iter().zip(errors.drain(..)) {
+        let mut still_open = Vec::with_capacity(open.len());
+        for (c, e) in open.drain(..) {
             if taken.contains(&c)
                 || (prior != Prior::Independent && taken.iter().any(|&t| graph.contradicts(c, t)))
             {
@@ -295,18 +295,16 @@ pub(super) fn enter_part(
             // Each relation taken only sharpens the part, so a candidate far outside its
             // deviation now will not come back within it: stop judging it.
             if gain.evidence > -tau(opts, cand.kind()) {
-                still_open.push(c);
-                still_errors.push(Some(e));
+                still_open.push((c, Some(e)));
             }
         }
-        mine = still_open;
-        errors = still_errors;
+        open = still_open;
         let Some((c, _, gain, best_errors)) = best else {
             break;
         };
         if gain <= 0.0 {
             // Not worth its prior (`gain_of`); the refit could only lower it further.
-            drop_open(&mut mine, &mut errors, c);
+            open.retain(|&(d, _)| d != c);
             continue;
         }
         taken.push(c);
@@ -336,13 +334,15 @@ pub(super) fn enter_part(
         if refitted_gain(r, k, &best_errors, judged, gain, moved) <= 0.0 {
             taken.pop();
             on[c] = false;
-            drop_open(&mut mine, &mut errors, c);
+            open.retain(|&(d, _)| d != c);
             continue;
         }
         fitted = cons;
         x[k] = xs[k];
         // Part k moved: every candidate's errors are worked out again.
-        errors.fill(None);
+        for (_, e) in &mut open {
+            *e = None;
+        }
         info = information(p, k);
         for r in &rels {
             rows.clear();
@@ -350,14 +350,6 @@ pub(super) fn enter_part(
             let other = if r.a == k { r.b } else { r.a };
             info += relation_information(&rows, r.a == k, &factors[other], opts.sigma_rel);
         }
-    }
-}
-
-/// Candidate `c` is no longer open: dropped with its errors.
-fn drop_open(mine: &mut Vec<usize>, errors: &mut Vec<Option<PairErrors>>, c: usize) {
-    if let Some(at) = mine.iter().position(|&d| d == c) {
-        mine.remove(at);
-        errors.remove(at);
     }
 }
 
@@ -587,8 +579,9 @@ mod tests {
         let tasks = crate::eval::tasks::paper_tasks(&cat).unwrap();
         let p = Problem::new(&cat, &tasks[0].scene);
         let noise = observation_noise(&p);
+        let opts = Options::default();
         let mut cache = CompatCache::new();
-        let graph = crate::graph::build(&cat, p.scene, &p.obs, &noise, 5.0, &mut cache);
+        let graph = crate::graph::build(&cat, p.scene, &p.obs, &noise, opts.gate_k, &mut cache);
         let n = graph.candidates.len();
         // A contradicting pair of one part pair, and a relation of the same pair that
         // contradicts neither.
@@ -612,7 +605,6 @@ mod tests {
         pinned[c1] = true;
         pinned[c2] = true;
         let mut x = p.obs.clone();
-        let opts = Options::default();
         repair(&p, &graph, &mut x, &mut on, &mut banned, &pinned, &opts);
         assert!(banned.iter().all(|b| !b), "banned {:?}", banned);
         assert!(on[other]);

@@ -300,12 +300,11 @@ pub fn gains(
         *by_group.entry((c.b, g)).or_insert_with(Matrix6::zeros) += ib;
         own.insert(k, (ia, ib));
     }
-    let cov_of = covariance;
     let base: Vec<PartNoise> = (0..p.n())
         .map(|i| {
             if p.var[i].is_some() {
                 PartNoise {
-                    cov: cov_of(&total[i]),
+                    cov: covariance(&total[i]),
                 }
             } else {
                 PartNoise::fixed()
@@ -318,7 +317,7 @@ pub fn gains(
             return PartNoise::fixed();
         }
         PartNoise {
-            cov: cov_of(&(total[i] - info)),
+            cov: covariance(&(total[i] - info)),
         }
     };
     let noise_without = |i: usize, g: usize| -> PartNoise {
