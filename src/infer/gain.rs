@@ -84,7 +84,7 @@ pub struct Gain {
 /// features says little either way and no density for unrelated angles would be more than
 /// a guess.
 ///
-/// The gate's quantile is for the dimensions the parts can still move (`held`, the
+/// The gate's quantile is for the dimensions the parts can still move (`held` gives the
 /// noise to count them with, when it is not the noise judged with: the classification
 /// judges a candidate without its pair's chosen relations, but what those relations hold
 /// is not free).
@@ -119,7 +119,7 @@ pub(super) fn gain_of(
     wb: &WorldFeatures,
     nb: &PartNoise,
     c: &Candidate,
-    held: Option<(&PartNoise, &PartNoise)>,
+    held: Option<&dyn Fn() -> (PartNoise, PartNoise)>,
     opts: &Options,
 ) -> Gain {
     let kind = c.kind();
@@ -127,10 +127,14 @@ pub(super) fn gain_of(
     let (a2, o2, vo) = (n.angle2, n.offset2, n.offset_var);
     // The free dimensions only choose the gate's quantile. Within the smallest quantile the
     // gate passes, beyond the largest it fails, whichever it is; a failing candidate's
-    // gain is negative either way, and only positive gains are chosen.
+    // gain is negative either way, and only positive gains are chosen. So the noise that
+    // counts them (two 6 × 6 inverses) is asked for only in between.
     let undecided = a2 + o2 >= chi2_999(1) && a2 + o2 <= chi2_999(4);
     let free_dims = match held {
-        Some((ha, hb)) if undecided => e.normalised(wa, ha, wb, hb, kind).free_dims,
+        Some(held) if undecided => {
+            let (ha, hb) = held();
+            e.normalised(wa, &ha, wb, &hb, kind).free_dims
+        }
         _ => n.free_dims,
     };
     let (evidence, decision, linear_cost) = if opts.offset_spread {
@@ -343,12 +347,12 @@ pub fn gains(
             let e = pair_errors(&world[c.a], &world[c.b], c.pair);
             // Which of its dimensions the pair's other chosen relations already hold: the
             // posterior without this relation alone.
-            let held = match own.get(&k) {
-                Some((ia, ib)) => Some((without(c.a, ia), without(c.b, ib))),
-                None if any_on => Some((base[c.a], base[c.b])),
-                None => None,
+            let held = || match own.get(&k) {
+                Some((ia, ib)) => (without(c.a, ia), without(c.b, ib)),
+                None => (base[c.a], base[c.b]),
             };
-            let held_ref = held.as_ref().map(|(a, b)| (a, b));
+            let held_ref: Option<&dyn Fn() -> (PartNoise, PartNoise)> =
+                (own.contains_key(&k) || any_on).then_some(&held);
             out[k] = gain_of(p, &e, &world[c.a], &na, &world[c.b], &nb, c, held_ref, opts);
         }
     }
