@@ -439,3 +439,41 @@ pub(super) fn posterior(
         })
         .collect()
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::RowVector6;
+
+    #[test]
+    fn relation_information_matches_the_direct_formula() {
+        let rows: Vec<Row> = (0..8)
+            .map(|i| {
+                let f = i as f64;
+                Row {
+                    r: 0.0,
+                    ja: RowVector6::new(1.0, 0.2 * f, -0.1, 0.3, f.sin(), 0.5),
+                    jb: RowVector6::new(-1.0, 0.1, 0.2 * f, f.cos(), -0.3, 0.05 * f),
+                }
+            })
+            .collect();
+        let b = Matrix6::from_fn(|i, j| ((i * 7 + j * 3) % 5) as f64 * 0.1);
+        let cov = b * b.transpose() + Matrix6::identity() * 0.01;
+        let sigma = 0.05;
+        let fast = relation_information(&rows, true, &CovFactor::of(&cov), sigma);
+        let m = rows.len();
+        let ja = nalgebra::DMatrix::from_fn(m, 6, |i, j| rows[i].ja[j]);
+        let jb = nalgebra::DMatrix::from_fn(m, 6, |i, j| rows[i].jb[j]);
+        let cov_d = nalgebra::DMatrix::from_fn(6, 6, |i, j| cov[(i, j)]);
+        let noise =
+            &jb * cov_d * jb.transpose() + nalgebra::DMatrix::identity(m, m) * sigma * sigma;
+        let direct = ja.transpose() * noise.try_inverse().unwrap() * &ja;
+        for i in 0..6 {
+            for j in 0..6 {
+                assert!(
+                    (fast[(i, j)] - direct[(i, j)]).abs() < 1e-6 * (1.0 + direct[(i, j)].abs())
+                );
+            }
+        }
+    }
+}

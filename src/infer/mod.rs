@@ -15,6 +15,7 @@ mod problem;
 mod rdv;
 mod refine;
 mod rejudge;
+mod repair;
 mod revise;
 mod solids;
 mod sparse;
