@@ -10,7 +10,9 @@ use teachcell::graph::CompatCache;
 use teachcell::infer::{infer, Method, Options, Prior};
 use teachcell::scene::{parse_scene, write_result};
 
+mod cli_daemon;
 mod cli_demo;
+mod cli_plan;
 mod cli_soak;
 mod report_cmd;
 
@@ -316,7 +318,7 @@ fn main() -> ExitCode {
 
 fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
-        Command::Run { config } => run_daemon(&config),
+        Command::Run { config } => cli_daemon::run_daemon(&config),
         Command::Demo { scenario, keep } => cli_demo::demo(scenario.as_deref(), keep),
         Command::Soak {
             demos,
@@ -328,7 +330,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             socket,
             config,
             json,
-        } => ctl(command, socket, &config, json),
+        } => cli_daemon::ctl(command, socket, &config, json),
         Command::Infer {
             catalog,
             scene,
@@ -401,14 +403,14 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             result,
             config,
             out,
-        } => plan_command(&catalog, &result, &config, out.as_deref()),
+        } => cli_plan::plan_command(&catalog, &result, &config, out.as_deref()),
         Command::Sim {
             listen,
             config,
             catalog,
             fixed_from,
             realtime,
-        } => run_sim(&listen, &config, &catalog, fixed_from.as_deref(), realtime),
+        } => cli_plan::run_sim(&listen, &config, &catalog, fixed_from.as_deref(), realtime),
         Command::Camsim {
             scenario,
             fps,
@@ -484,92 +486,6 @@ fn run(cli: Cli) -> anyhow::Result<()> {
     }
 }
 
-fn plan_command(
-    catalog: &Path,
-    result: &Path,
-    config: &Path,
-    out: Option<&Path>,
-) -> anyhow::Result<()> {
-    use teachcell::plan::{demo_name, plan, summary, write_plan, PlanError, PlanRequest};
-    let cat = load_catalog(catalog)?;
-    let res = teachcell::scene::parse_result(&read(result)?, &result.display().to_string())
-        .map_err(|e| BadInput(e.to_string()))?;
-    let cell = teachcell::cell::parse_cell(&read(config)?, &config.display().to_string())
-        .map_err(|e| BadInput(e.to_string()))?;
-    let robot = load_robot(&cell, config)?;
-    let stem = result
-        .file_stem()
-        .and_then(|s| s.to_str())
-        .unwrap_or("plan");
-    let name = demo_name(stem);
-    let req = PlanRequest {
-        catalog: &cat,
-        result: &res,
-        cell: &cell,
-        robot: &robot,
-        name: &name,
-    };
-    let p = plan(&req).map_err(|e| match e {
-        PlanError::Input(m) => anyhow::Error::new(BadInput(m)),
-        other => anyhow::anyhow!("no plan: {other}"),
-    })?;
-    let json = write_plan(&p);
-    match out {
-        Some(path) => {
-            write_atomically(path, &json).with_context(|| format!("writing {}", path.display()))?;
-            print!("{}", summary(&p));
-        }
-        // The plan goes to stdout; the summary beside it, to stderr.
-        None => {
-            print!("{json}");
-            eprint!("{}", summary(&p));
-        }
-    }
-    Ok(())
-}
-
-fn run_sim(
-    listen: &str,
-    config: &Path,
-    catalog: &Path,
-    fixed_from: Option<&Path>,
-    realtime: f64,
-) -> anyhow::Result<()> {
-    let cat = load_catalog(catalog)?;
-    let cell = teachcell::cell::parse_cell(&read(config)?, &config.display().to_string())
-        .map_err(|e| BadInput(e.to_string()))?;
-    let robot = load_robot(&cell, config)?;
-    let fixed = match fixed_from {
-        Some(p) => teachcell::scene::parse_result(&read(p)?, &p.display().to_string())
-            .map_err(|e| BadInput(e.to_string()))?
-            .parts
-            .into_iter()
-            .filter(|x| x.fixed)
-            .map(|x| (x.id, x.type_name, x.world_from_part))
-            .collect(),
-        None => Vec::new(),
-    };
-    if !(realtime >= 0.0 && realtime.is_finite()) {
-        return Err(BadInput(format!("--realtime {realtime}: must be 0 or more")).into());
-    }
-    let setup = teachcell::sim::SimSetup {
-        cell,
-        catalog: cat,
-        robot,
-        fixed,
-        realtime,
-    };
-    let rt = tokio::runtime::Runtime::new()?;
-    rt.block_on(async {
-        let h = teachcell::sim::listen(listen, setup, Default::default())
-            .await
-            .map_err(BadInput)?;
-        eprintln!("teachcell sim: listening on {}", h.addr);
-        std::future::pending::<()>().await;
-        Ok(())
-    })
-}
-
 /// Temporary file, fsync, rename: a crash never leaves half a result behind.
 fn write_atomically(path: &Path, data: impl AsRef<[u8]>) -> anyhow::Result<()> {
     use std::io::Write;
@@ -586,88 +502,4 @@ fn write_atomically(path: &Path, data: impl AsRef<[u8]>) -> anyhow::Result<()> {
     f.sync_all()?;
     std::fs::rename(&tmp, path)?;
     Ok(())
-}
-
-fn runtime() -> anyhow::Result<tokio::runtime::Runtime> {
-    Ok(tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
-        .enable_all()
-        .build()?)
-}
-
-fn run_daemon(config: &Path) -> anyhow::Result<()> {
-    use teachcell::daemon::DaemonError;
-    tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_env("TEACHCELL_LOG")
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
-        )
-        .with_writer(std::io::stderr)
-        .init();
-    runtime()?
-        .block_on(teachcell::daemon::run(config))
-        .map_err(|e| match e {
-            DaemonError::Read { .. }
-            | DaemonError::Config(_)
-            | DaemonError::Catalog(_)
-            | DaemonError::Fixed { .. }
-            | DaemonError::Cell(_) => BadInput(e.to_string()).into(),
-            e => anyhow::Error::from(e),
-        })
-}
-
-fn ctl(command: CtlArg, socket: Option<PathBuf>, config: &Path, json: bool) -> anyhow::Result<()> {
-    use teachcell::daemon::config::{parse_daemon_config, Env};
-    use teachcell::daemon::control::{request, Request};
-    let socket = match socket {
-        Some(s) => s,
-        None => {
-            let env = Env::from_process();
-            match &env.runtime_directory {
-                Some(d) => d.join("ctl.sock"),
-                None => {
-                    let text = read(config)?;
-                    parse_daemon_config(&text, config, &env)
-                        .map_err(|e| BadInput(e.to_string()))?
-                        .runtime_dir
-                        .join("ctl.sock")
-                }
-            }
-        }
-    };
-    let req = match command {
-        CtlArg::Status => Request::Status,
-        CtlArg::Finish => Request::Finish,
-        CtlArg::Reset => Request::Reset,
-        CtlArg::Undo => Request::Undo,
-        CtlArg::Reload => Request::Reload,
-    };
-    let resp = runtime()?.block_on(request(&socket, &req, std::time::Duration::from_secs(30)))?;
-    if json {
-        println!("{}", serde_json::to_string_pretty(&resp)?);
-    } else if let Some(status) = &resp.status {
-        println!("{}", serde_json::to_string_pretty(status)?);
-    } else if let Some(m) = &resp.message {
-        println!("{m}");
-    }
-    match resp.error {
-        Some(e) => anyhow::bail!("{e}"),
-        None => Ok(()),
-    }
-}
-
-/// The arm the cell configuration at `config` names: its URDF, relative to the file, or the
-/// built-in IRB 120 when it names none.
-fn load_robot(
-    cell: &teachcell::cell::CellConfig,
-    config: &Path,
-) -> anyhow::Result<teachcell::arm::Robot> {
-    Ok(match &cell.robot.urdf {
-        None => teachcell::arm::Robot::default_irb120(),
-        Some(u) => {
-            let path = config.parent().unwrap_or(Path::new(".")).join(u);
-            teachcell::arm::Robot::from_urdf_str(&read(&path)?, &path.display().to_string())
-                .map_err(|e| BadInput(e.to_string()))?
-        }
-    })
 }

@@ -1,0 +1,79 @@
+//! `teachcell run` and `teachcell ctl`: the teach station daemon started on a tokio
+//! runtime with its configuration errors as bad input, and the client that drives a
+//! running daemon over its control socket.
+
+use crate::{read, BadInput, CtlArg};
+use std::path::{Path, PathBuf};
+
+fn runtime() -> anyhow::Result<tokio::runtime::Runtime> {
+    Ok(tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()?)
+}
+
+pub fn run_daemon(config: &Path) -> anyhow::Result<()> {
+    use teachcell::daemon::DaemonError;
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_env("TEACHCELL_LOG")
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+        )
+        .with_writer(std::io::stderr)
+        .init();
+    runtime()?
+        .block_on(teachcell::daemon::run(config))
+        .map_err(|e| match e {
+            DaemonError::Read { .. }
+            | DaemonError::Config(_)
+            | DaemonError::Catalog(_)
+            | DaemonError::Fixed { .. }
+            | DaemonError::Cell(_) => BadInput(e.to_string()).into(),
+            e => anyhow::Error::from(e),
+        })
+}
+
+pub fn ctl(
+    command: CtlArg,
+    socket: Option<PathBuf>,
+    config: &Path,
+    json: bool,
+) -> anyhow::Result<()> {
+    use teachcell::daemon::config::{parse_daemon_config, Env};
+    use teachcell::daemon::control::{request, Request};
+    let socket = match socket {
+        Some(s) => s,
+        None => {
+            let env = Env::from_process();
+            match &env.runtime_directory {
+                Some(d) => d.join("ctl.sock"),
+                None => {
+                    let text = read(config)?;
+                    parse_daemon_config(&text, config, &env)
+                        .map_err(|e| BadInput(e.to_string()))?
+                        .runtime_dir
+                        .join("ctl.sock")
+                }
+            }
+        }
+    };
+    let req = match command {
+        CtlArg::Status => Request::Status,
+        CtlArg::Finish => Request::Finish,
+        CtlArg::Reset => Request::Reset,
+        CtlArg::Undo => Request::Undo,
+        CtlArg::Reload => Request::Reload,
+    };
+    let resp = runtime()?.block_on(request(&socket, &req, std::time::Duration::from_secs(30)))?;
+    if json {
+        println!("{}", serde_json::to_string_pretty(&resp)?);
+    } else if let Some(status) = &resp.status {
+        println!("{}", serde_json::to_string_pretty(status)?);
+    } else if let Some(m) = &resp.message {
+        println!("{m}");
+    }
+    match resp.error {
+        Some(e) => anyhow::bail!("{e}"),
+        None => Ok(()),
+    }
+}

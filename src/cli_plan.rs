@@ -1,0 +1,109 @@
+//! `teachcell plan` and `teachcell sim`: the planner and the virtual controller run from
+//! files — the catalogue, a result, the cell configuration and the arm it names — with
+//! bad input mapped to `BadInput` (exit 2).
+
+use crate::{load_catalog, read, write_atomically, BadInput};
+use anyhow::Context;
+use std::path::Path;
+
+pub fn plan_command(
+    catalog: &Path,
+    result: &Path,
+    config: &Path,
+    out: Option<&Path>,
+) -> anyhow::Result<()> {
+    use teachcell::plan::{demo_name, plan, summary, write_plan, PlanError, PlanRequest};
+    let cat = load_catalog(catalog)?;
+    let res = teachcell::scene::parse_result(&read(result)?, &result.display().to_string())
+        .map_err(|e| BadInput(e.to_string()))?;
+    let cell = teachcell::cell::parse_cell(&read(config)?, &config.display().to_string())
+        .map_err(|e| BadInput(e.to_string()))?;
+    let robot = load_robot(&cell, config)?;
+    let stem = result
+        .file_stem()
+        .and_then(|s| s.to_str())
+        .unwrap_or("plan");
+    let name = demo_name(stem);
+    let req = PlanRequest {
+        catalog: &cat,
+        result: &res,
+        cell: &cell,
+        robot: &robot,
+        name: &name,
+    };
+    let p = plan(&req).map_err(|e| match e {
+        PlanError::Input(m) => anyhow::Error::new(BadInput(m)),
+        other => anyhow::anyhow!("no plan: {other}"),
+    })?;
+    let json = write_plan(&p);
+    match out {
+        Some(path) => {
+            write_atomically(path, &json).with_context(|| format!("writing {}", path.display()))?;
+            print!("{}", summary(&p));
+        }
+        // The plan goes to stdout; the summary beside it, to stderr.
+        None => {
+            print!("{json}");
+            eprint!("{}", summary(&p));
+        }
+    }
+    Ok(())
+}
+
+pub fn run_sim(
+    listen: &str,
+    config: &Path,
+    catalog: &Path,
+    fixed_from: Option<&Path>,
+    realtime: f64,
+) -> anyhow::Result<()> {
+    let cat = load_catalog(catalog)?;
+    let cell = teachcell::cell::parse_cell(&read(config)?, &config.display().to_string())
+        .map_err(|e| BadInput(e.to_string()))?;
+    let robot = load_robot(&cell, config)?;
+    let fixed = match fixed_from {
+        Some(p) => teachcell::scene::parse_result(&read(p)?, &p.display().to_string())
+            .map_err(|e| BadInput(e.to_string()))?
+            .parts
+            .into_iter()
+            .filter(|x| x.fixed)
+            .map(|x| (x.id, x.type_name, x.world_from_part))
+            .collect(),
+        None => Vec::new(),
+    };
+    if !(realtime >= 0.0 && realtime.is_finite()) {
+        return Err(BadInput(format!("--realtime {realtime}: must be 0 or more")).into());
+    }
+    let setup = teachcell::sim::SimSetup {
+        cell,
+        catalog: cat,
+        robot,
+        fixed,
+        realtime,
+    };
+    let rt = tokio::runtime::Runtime::new()?;
+    rt.block_on(async {
+        let h = teachcell::sim::listen(listen, setup, Default::default())
+            .await
+            .map_err(BadInput)?;
+        eprintln!("teachcell sim: listening on {}", h.addr);
+        std::future::pending::<()>().await;
+        Ok(())
+    })
+}
+
+/// The arm the cell configuration at `config` names: its URDF, relative to the file, or the
+/// built-in IRB 120 when it names none.
+fn load_robot(
+    cell: &teachcell::cell::CellConfig,
+    config: &Path,
+) -> anyhow::Result<teachcell::arm::Robot> {
+    Ok(match &cell.robot.urdf {
+        None => teachcell::arm::Robot::default_irb120(),
+        Some(u) => {
+            let path = config.parent().unwrap_or(Path::new(".")).join(u);
+            teachcell::arm::Robot::from_urdf_str(&read(&path)?, &path.display().to_string())
+                .map_err(|e| BadInput(e.to_string()))?
+        }
+    })
+}
