@@ -167,6 +167,26 @@ pub fn pair_angle(wa: &WorldFeatures, wb: &WorldFeatures, pair: FeaturePair) -> 
     fa.dir.dot(&fb.dir).abs().min(1.0).acos()
 }
 
+/// The cosine under which a pair's angle is surely above `bound` (rad): most feature
+/// pairs of a scene are not even parallel, and the cosine of their directions tells so
+/// without its arccosine. The margin is well over the rounding of both sides, so this is
+/// a prefilter only: near the bound `pair_angle` decides. −∞ (nothing surely over) for
+/// bounds near a right angle.
+pub fn cos_surely_over(bound: f64) -> f64 {
+    let limit = bound + 1e-7 + 1e-6 * bound;
+    if limit >= std::f64::consts::FRAC_PI_2 {
+        f64::NEG_INFINITY
+    } else {
+        limit.cos()
+    }
+}
+
+/// |cos| of the pair's two directions: what `cos_surely_over` is compared with.
+pub fn pair_abs_cos(wa: &WorldFeatures, wb: &WorldFeatures, pair: FeaturePair) -> f64 {
+    let (fa, fb) = (wa.get(pair.kind, pair.fa), wb.get(pair.kind, pair.fb));
+    fa.dir.dot(&fb.dir).abs()
+}
+
 pub fn pair_errors(wa: &WorldFeatures, wb: &WorldFeatures, pair: FeaturePair) -> PairErrors {
     let (fa, fb) = (wa.get(pair.kind, pair.fa), wb.get(pair.kind, pair.fb));
     let angle = pair_angle(wa, wb, pair);
@@ -416,6 +436,34 @@ pub fn angle_gate(
 mod tests {
     use super::*;
     use nalgebra::{Isometry3, Matrix6, Translation3, UnitQuaternion, Vector6};
+
+    /// The cosine prefilter skips only pairs whose angle `pair_angle` would put over the
+    /// bound, and it does skip pairs clearly over: at the gate's bounds and the exact test's
+    /// 1e-5 rad alike, for cosines packed around each bound.
+    #[test]
+    fn the_cosine_prefilter_skips_only_angles_over_the_bound() {
+        for bound in [0.0, 1e-8, 1e-5, 3e-3, 0.05, 0.7, 1.5, 1.6, 3.0] {
+            let limit = cos_surely_over(bound);
+            for i in 0..2000 {
+                // Angles from a tenth of the bound to ten times it, and some near a right
+                // angle; their cosines, and the next doubles either side.
+                let t = 0.1 * bound.max(1e-9) * 100f64.powf(i as f64 / 2000.0);
+                let c = t.cos();
+                for x in [c, c.next_down(), c.next_up(), (1.5 + i as f64 * 1e-4).cos()] {
+                    let x = x.clamp(0.0, 1.0);
+                    if x < limit {
+                        assert!(x.min(1.0).acos() > bound, "bound {bound}, cos {x}");
+                    }
+                }
+            }
+            if bound < 1.0 {
+                assert!(
+                    (2.0 * bound + 1e-3).cos() < limit,
+                    "bound {bound} skips nothing"
+                );
+            }
+        }
+    }
 
     fn one_axis(pose: Pose, point: Point3<f64>, dir: Vector3<f64>) -> WorldFeatures {
         let f = WorldFeature {

@@ -147,10 +147,13 @@ impl Graph {
             let bounds: Vec<f64> = (0..wb.count(kind))
                 .map(|fb| errors::angle_gate(wa, na, wb, nb, kind, fb, ctx.gate_k))
                 .collect();
+            let cos_bounds: Vec<f64> = bounds.iter().map(|&b| errors::cos_surely_over(b)).collect();
             for fa in 0..wa.count(kind) {
                 for (fb, &bound) in bounds.iter().enumerate() {
                     let pair = FeaturePair { kind, fa, fb };
-                    if errors::pair_angle(wa, wb, pair) > bound {
+                    if errors::pair_abs_cos(wa, wb, pair) < cos_bounds[fb]
+                        || errors::pair_angle(wa, wb, pair) > bound
+                    {
                         continue;
                     }
                     let e = errors::pair_errors(wa, wb, pair);

@@ -8,7 +8,7 @@ use super::problem::Problem;
 use super::refine::EXACT_MM;
 use super::sparse::IndexMap;
 use crate::geometry::{FeaturePair, Pose, RelationKind};
-use crate::graph::errors::{pair_errors, WorldFeatures};
+use crate::graph::errors::{cos_surely_over, pair_abs_cos, pair_errors, WorldFeatures};
 use crate::graph::Candidate;
 
 fn find(parent: &mut [usize], i: usize) -> usize {
@@ -137,6 +137,7 @@ pub fn exact_relations(p: &Problem, x: &[Pose]) -> Vec<Candidate> {
         .map(|i| WorldFeatures::new(p.type_of(i), &x[i]))
         .collect();
     let mut out = Vec::new();
+    let not_parallel = cos_surely_over(1e-5);
     for a in 0..p.n() {
         for b in a + 1..p.n() {
             if p.var[a].is_none() && p.var[b].is_none() {
@@ -146,6 +147,9 @@ pub fn exact_relations(p: &Problem, x: &[Pose]) -> Vec<Candidate> {
                 for fa in 0..world[a].count(kind) {
                     for fb in 0..world[b].count(kind) {
                         let pair = FeaturePair { kind, fa, fb };
+                        if pair_abs_cos(&world[a], &world[b], pair) < not_parallel {
+                            continue;
+                        }
                         let e = pair_errors(&world[a], &world[b], pair);
                         // Cheap prefilter; the exact two-way test decides.
                         if e.angle > 1e-5 || e.offset > 1e-3 {
