@@ -163,8 +163,7 @@ fn perp_distance(p: &Point3<f64>, f: &WorldFeature) -> f64 {
 
 /// Angle between the two features' lines (normals or directions, sign ignored), rad.
 pub fn pair_angle(wa: &WorldFeatures, wb: &WorldFeatures, pair: FeaturePair) -> f64 {
-    let (fa, fb) = (wa.get(pair.kind, pair.fa), wb.get(pair.kind, pair.fb));
-    fa.dir.dot(&fb.dir).abs().min(1.0).acos()
+    pair_abs_cos(wa, wb, pair).min(1.0).acos()
 }
 
 /// The cosine under which a pair's angle is surely above `bound` (rad): most feature
