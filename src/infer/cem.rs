@@ -6,7 +6,7 @@
 use super::classify::{classify, Prior};
 use super::gain::{
     covariance, gain_of, gains, information, observation_noise, posterior_sum,
-    relation_information, tau, CovFactor, Gain, Posterior,
+    relation_information, tau, Gain, PartnerInfo, Posterior,
 };
 use super::mstep::m_step;
 use super::problem::Problem;
@@ -223,22 +223,22 @@ pub(super) fn enter_part(
                 && active[cand.b]
         })
         .collect();
-    // Only the partners' poses, covariances and their square-root factors are needed:
-    // each computed once, from the relations touching that partner alone.
+    // Only the partners' poses, covariances and information are needed: each computed
+    // once, from the relations touching that partner alone.
     let n = p.n();
     let mut others: Vec<PartNoise> = vec![PartNoise::fixed(); n];
     let mut world: Vec<Option<WorldFeatures>> = vec![None; n];
-    let mut factors: Vec<CovFactor> = vec![CovFactor(None); n];
+    let mut factors: Vec<PartnerInfo> = vec![PartnerInfo(None); n];
     let mut rows: Vec<Row> = Vec::new();
     for &c in &mine {
         let cand = &graph.candidates[c];
         let j = if cand.a == k { cand.b } else { cand.a };
         if world[j].is_none() {
             world[j] = Some(WorldFeatures::new(p.type_of(j), &x[j]));
-            others[j] = noise[j]
-                .get_or_insert_with(|| posterior_sum(p, graph, x, on, opts, j, &mut rows))
-                .noise;
-            factors[j] = CovFactor::of(&others[j].cov);
+            let post =
+                noise[j].get_or_insert_with(|| posterior_sum(p, graph, x, on, opts, j, &mut rows));
+            others[j] = post.noise;
+            factors[j] = PartnerInfo::of(p, j, &post.info);
         }
     }
     let local = p.only_free(k);

@@ -206,42 +206,73 @@ pub(super) fn information(p: &Problem, i: usize) -> Matrix6<f64> {
     Matrix6::from_diagonal(&nalgebra::Vector6::new(t, t, t, r, r, r))
 }
 
-/// Information a relation's rows give one of its parts (side a when `for_a`), the other
-/// part's pose uncertainty `cov_other` passed through as noise on the rows: a part fixed
-/// to an uncertain neighbour is no more certain than the neighbour.
+/// What a relation's partner lends its information: the partner's pose information, or
+/// none for a part taken as exact (fixed).
+#[derive(Debug, Clone, Copy)]
+pub struct PartnerInfo(pub(super) Option<Matrix6<f64>>);
+
+impl PartnerInfo {
+    pub(super) fn of(p: &Problem, i: usize, info: &Matrix6<f64>) -> Self {
+        PartnerInfo(p.var[i].map(|_| *info))
+    }
+}
+
+/// The Gram blocks of a relation's rows (JᵀJ split by part: a with a, a with b, b with
+/// b), formed once for both parts' information.
+pub(super) struct RowGram {
+    aa: Matrix6<f64>,
+    ab: Matrix6<f64>,
+    bb: Matrix6<f64>,
+}
+
+impl RowGram {
+    pub(super) fn of(rows: &[Row]) -> Self {
+        let (mut aa, mut ab, mut bb) = (Matrix6::zeros(), Matrix6::zeros(), Matrix6::zeros());
+        for r in rows {
+            let (ja, jb) = (r.ja.transpose(), r.jb.transpose());
+            aa += ja * r.ja;
+            ab += ja * r.jb;
+            bb += jb * r.jb;
+        }
+        RowGram { aa, ab, bb }
+    }
+
+    /// Information the rows give one of the parts (side a when `for_a`), the other part's
+    /// pose uncertainty passed through as noise on the rows: a part fixed to an uncertain
+    /// neighbour is no more certain than the neighbour.
+    pub(super) fn information(
+        &self,
+        for_a: bool,
+        other: &PartnerInfo,
+        sigma_rel: f64,
+    ) -> Matrix6<f64> {
+        // Jᵀ(σ²I + J_o Σ J_oᵀ)⁻¹J by Woodbury with Σ⁻¹ the partner's information:
+        // (JᵀJ − JᵀJ_o (σ²Σ⁻¹ + J_oᵀJ_o)⁻¹ J_oᵀJ) / σ². Only 6 × 6 matrices however many
+        // rows the relation has, and no factor of Σ: the partner's information is at hand.
+        let s2 = sigma_rel * sigma_rel;
+        let (own, cross, other_gram) = if for_a {
+            (&self.aa, self.ab, &self.bb)
+        } else {
+            (&self.bb, self.ab.transpose(), &self.aa)
+        };
+        let Some(info_other) = other.0 else {
+            return own / s2;
+        };
+        match (info_other * s2 + other_gram).try_inverse() {
+            Some(mid) => (own - cross * mid * cross.transpose()) / s2,
+            None => Matrix6::zeros(),
+        }
+    }
+}
+
+/// Information a relation's rows give one of its parts (`RowGram::information`).
 pub(super) fn relation_information(
     rows: &[Row],
     for_a: bool,
-    other: &CovFactor,
+    other: &PartnerInfo,
     sigma_rel: f64,
 ) -> Matrix6<f64> {
-    // Jᵀ(σ²I + J_o Σ J_oᵀ)⁻¹J by Woodbury with Σ = L Lᵀ, so that only 6 × 6 matrices are
-    // formed however many rows the relation has.
-    let s2 = sigma_rel * sigma_rel;
-    let (mut ata, mut atu, mut utu) = (Matrix6::zeros(), Matrix6::zeros(), Matrix6::zeros());
-    let other_exact = other.0.is_none();
-    let l = other.0.unwrap_or_else(Matrix6::zeros);
-    for r in rows {
-        let (own, other) = if for_a {
-            (&r.ja, &r.jb)
-        } else {
-            (&r.jb, &r.ja)
-        };
-        let a = own.transpose();
-        ata += a * own;
-        if !other_exact {
-            let u = l.transpose() * other.transpose();
-            atu += a * u.transpose();
-            utu += u * u.transpose();
-        }
-    }
-    if other_exact {
-        return ata / s2;
-    }
-    match (utu + Matrix6::identity() * s2).try_inverse() {
-        Some(mid) => (ata - atu * mid * atu.transpose()) / s2,
-        None => Matrix6::zeros(),
-    }
+    RowGram::of(rows).information(for_a, other, sigma_rel)
 }
 
 /// The covariance of a pose information matrix (zeros if singular), in one place. By LU:
@@ -249,24 +280,6 @@ pub(super) fn relation_information(
 /// divide at every entry), 8 % of a 100-part solve and 15 % of an incremental add.
 pub(super) fn covariance(info: &Matrix6<f64>) -> Matrix6<f64> {
     info.try_inverse().unwrap_or_else(Matrix6::zeros)
-}
-
-/// A square-root factor L of a part's pose covariance (Σ = L Lᵀ); None for an exact pose.
-#[derive(Debug, Clone, Copy)]
-pub struct CovFactor(pub(super) Option<Matrix6<f64>>);
-
-impl CovFactor {
-    pub fn of(cov: &Matrix6<f64>) -> Self {
-        if cov.iter().all(|v| *v == 0.0) {
-            return CovFactor(None);
-        }
-        let eig = cov.symmetric_eigen();
-        let mut l = eig.eigenvectors;
-        for (c, lambda) in eig.eigenvalues.iter().enumerate() {
-            l.column_mut(c).scale_mut(lambda.max(0.0).sqrt());
-        }
-        CovFactor(Some(l))
-    }
 }
 
 /// Gains of every candidate at poses x given the chosen set `on`. A pinned relation
@@ -280,8 +293,7 @@ pub fn gains(
     pinned: &[bool],
     opts: &Options,
 ) -> Vec<Gain> {
-    let first = posterior(p, graph, x, on, opts);
-    let factors: Vec<CovFactor> = first.iter().map(|n| CovFactor::of(&n.cov)).collect();
+    let partners = posterior_information(p, graph, x, on, opts);
     let mut total: Vec<Matrix6<f64>> = (0..p.n()).map(|i| information(p, i)).collect();
     let mut by_group: HashMap<(usize, usize), Matrix6<f64>> = HashMap::new();
     let mut own: HashMap<usize, (Matrix6<f64>, Matrix6<f64>)> = HashMap::new();
@@ -292,8 +304,9 @@ pub fn gains(
         }
         rows.clear();
         p.relation_rows(c, x, &mut rows);
-        let ia = relation_information(&rows, true, &factors[c.b], opts.sigma_rel);
-        let ib = relation_information(&rows, false, &factors[c.a], opts.sigma_rel);
+        let gram = RowGram::of(&rows);
+        let ia = gram.information(true, &partners[c.b], opts.sigma_rel);
+        let ib = gram.information(false, &partners[c.a], opts.sigma_rel);
         let g = graph.group_of[k];
         total[c.a] += ia;
         total[c.b] += ib;
@@ -405,15 +418,16 @@ pub(super) fn posterior_sum(
     }
 }
 
-/// Every part's pose covariance given the chosen relations (observation information plus
-/// each chosen relation's, the other part taken as exact).
-pub(super) fn posterior(
+/// Every part's pose information given the chosen relations (observation information
+/// plus each chosen relation's, the other part taken as exact), as the partner it is to
+/// its relations.
+fn posterior_information(
     p: &Problem,
     graph: &Graph,
     x: &[Pose],
     on: &[bool],
     opts: &Options,
-) -> Vec<PartNoise> {
+) -> Vec<PartnerInfo> {
     let w = 1.0 / opts.sigma_rel.powi(2);
     let mut total: Vec<Matrix6<f64>> = (0..p.n()).map(|i| information(p, i)).collect();
     let mut rows: Vec<Row> = Vec::new();
@@ -428,15 +442,7 @@ pub(super) fn posterior(
         }
     }
     (0..p.n())
-        .map(|i| {
-            if p.var[i].is_some() {
-                PartNoise {
-                    cov: covariance(&total[i]),
-                }
-            } else {
-                PartNoise::fixed()
-            }
-        })
+        .map(|i| PartnerInfo::of(p, i, &total[i]))
         .collect()
 }
 
@@ -460,7 +466,8 @@ mod tests {
         let b = Matrix6::from_fn(|i, j| ((i * 7 + j * 3) % 5) as f64 * 0.1);
         let cov = b * b.transpose() + Matrix6::identity() * 0.01;
         let sigma = 0.05;
-        let fast = relation_information(&rows, true, &CovFactor::of(&cov), sigma);
+        let info = cov.try_inverse().unwrap();
+        let fast = relation_information(&rows, true, &PartnerInfo(Some(info)), sigma);
         let m = rows.len();
         let ja = nalgebra::DMatrix::from_fn(m, 6, |i, j| rows[i].ja[j]);
         let jb = nalgebra::DMatrix::from_fn(m, 6, |i, j| rows[i].jb[j]);
