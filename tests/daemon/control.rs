@@ -1,0 +1,149 @@
+//! The daemon driven from outside while it runs: control-socket commands through a whole
+//! demonstration, every signal it handles, a reload that must not take a bad file, and
+//! the idle trigger that finishes without a command. The operator's levers, each seen to
+//! act on the running process.
+
+use serde_json::json;
+
+use super::{config_text, ids, observed_parts, tmp, Daemon};
+
+#[test]
+fn control_socket_commands_drive_a_demonstration() {
+    let dir = tmp("ctl");
+    std::fs::write(dir.join("cell.toml"), config_text("")).unwrap();
+    let d = Daemon::start(&dir, &[]);
+    let parts = observed_parts(3, 5);
+    for p in &parts {
+        let r = d.ctl(p.clone());
+        assert_eq!(r["ok"], true, "{r}");
+    }
+    let st = d.status();
+    assert_eq!(ids(&st).len(), parts.len());
+    assert!(!st["relations"].as_array().unwrap().is_empty(), "{st}");
+    assert_eq!(st["phase"], "recording");
+    // A doubled part and an unknown type are refused without harm.
+    let r = d.ctl(parts[0].clone());
+    assert_eq!(r["ok"], false);
+    let mut bad = parts[0].clone();
+    bad["part"]["id"] = json!("x1");
+    bad["part"]["type"] = json!("gear");
+    let r = d.ctl(bad);
+    assert!(r["error"].as_str().unwrap().contains("gear"), "{r}");
+    let r = d.ctl(json!({"cmd": "nonsense"}));
+    assert_eq!(r["ok"], false);
+
+    let r = d.ctl(json!({"cmd": "undo"}));
+    assert_eq!(r["ok"], true, "{r}");
+    assert_eq!(ids(&d.status()).len(), parts.len() - 1);
+
+    let r = d.ctl(json!({"cmd": "finish"}));
+    assert_eq!(r["ok"], true, "{r}");
+    let st = d.status();
+    assert_eq!(st["phase"], "finished");
+    let demo = st["demo"].as_str().unwrap().to_string();
+    let result =
+        std::fs::read_to_string(dir.join(format!("state/programs/{demo}.result.json"))).unwrap();
+    assert!(result.contains("teachcell.result/1"));
+    // Adding after the finish is refused until a new demonstration starts.
+    assert_eq!(d.ctl(parts[0].clone())["ok"], false);
+    let r = d.ctl(json!({"cmd": "reset"}));
+    assert_eq!(r["ok"], true, "{r}");
+    let st = d.status();
+    assert_ne!(st["demo"], json!(demo));
+    assert!(ids(&st).is_empty());
+    assert!(dir.join(format!("state/demos/{demo}.jsonl")).exists());
+}
+
+#[test]
+fn every_signal_reaches_the_daemon() {
+    let dir = tmp("signals");
+    std::fs::write(dir.join("cell.toml"), config_text("")).unwrap();
+    let mut d = Daemon::start(&dir, &[]);
+    for p in observed_parts(1, 2) {
+        assert_eq!(d.ctl(p)["ok"], true);
+    }
+    let demo = d.status()["demo"].clone();
+    d.signal("USR1");
+    d.wait_for(|| d.status()["phase"] == "finished", "SIGUSR1 to finish");
+    d.signal("USR2");
+    d.wait_for(
+        || d.status()["demo"] != demo,
+        "SIGUSR2 to start a new demonstration",
+    );
+    assert!(ids(&d.status()).is_empty());
+
+    // SIGHUP with a broken file keeps the old configuration; a good one is taken.
+    std::fs::write(dir.join("cell.toml"), "[daemon\n").unwrap();
+    d.signal("HUP");
+    d.wait_for(
+        || {
+            std::fs::read_to_string(dir.join("daemon.log"))
+                .unwrap()
+                .contains("configuration rejected")
+        },
+        "the rejection of a bad configuration",
+    );
+    assert_eq!(d.status()["phase"], "recording");
+    std::fs::write(dir.join("cell.toml"), config_text("keep_demos = 5")).unwrap();
+    d.signal("HUP");
+    d.wait_for(
+        || {
+            std::fs::read_to_string(dir.join("daemon.log"))
+                .unwrap()
+                .contains("configuration reloaded")
+        },
+        "a good configuration to be taken",
+    );
+    d.signal("TERM");
+    assert!(d.wait_exit().success());
+    assert!(
+        !d.sock().exists(),
+        "the socket is removed on a clean shutdown"
+    );
+
+    let mut d = Daemon::start(&dir, &[]);
+    d.signal("INT");
+    assert!(d.wait_exit().success());
+}
+
+#[test]
+fn reload_over_the_socket_rejects_a_bad_file_and_keeps_the_old() {
+    let dir = tmp("reload");
+    std::fs::write(dir.join("cell.toml"), config_text("")).unwrap();
+    let d = Daemon::start(&dir, &[]);
+    std::fs::write(dir.join("cell.toml"), config_text("idle_finish_s = -1")).unwrap();
+    let r = d.ctl(json!({"cmd": "reload"}));
+    assert_eq!(r["ok"], false);
+    assert!(
+        r["error"]
+            .as_str()
+            .unwrap()
+            .contains("daemon.idle_finish_s"),
+        "{r}"
+    );
+    std::fs::write(dir.join("cell.toml"), config_text("idle_finish_s = 5")).unwrap();
+    assert_eq!(d.ctl(json!({"cmd": "reload"}))["ok"], true);
+}
+
+#[test]
+fn the_idle_trigger_finishes_a_demonstration_without_a_command() {
+    let dir = tmp("idle");
+    std::fs::write(
+        dir.join("cell.toml"),
+        config_text("finish = \"idle\"\nidle_finish_s = 0.3"),
+    )
+    .unwrap();
+    let d = Daemon::start(&dir, &[]);
+    // No part yet: nothing to finish, however long it stays idle.
+    assert_eq!(d.status()["phase"], "recording");
+    for p in observed_parts(1, 4) {
+        assert_eq!(d.ctl(p)["ok"], true);
+    }
+    d.wait_for(|| d.status()["phase"] == "finished", "the idle finish");
+    assert!(
+        std::fs::read_to_string(dir.join("daemon.log"))
+            .unwrap()
+            .contains("finishing"),
+        "the log says why it finished"
+    );
+}
