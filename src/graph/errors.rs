@@ -139,6 +139,15 @@ pub struct Normalised {
     pub free_dims: usize,
 }
 
+/// One part's share of a pair's predicted covariance across the feature line
+/// (`PairErrors::spread`): the upper triangles of the angle's and, for axes, the offset's
+/// 2 × 2 covariance; for planes the offset's variance along the normal alone, in `offset[0]`.
+#[derive(Debug, Clone, Copy)]
+pub struct Spread {
+    angle: [f64; 3],
+    offset: [f64; 3],
+}
+
 /// Dimensions of a 2 × 2 covariance (slack `s` included) whose variance is above `free`.
 fn free_2d(c: &[[f64; 2]; 2], s: f64, free: f64) -> usize {
     let (t, det) = (c[0][0] + c[1][1], c[0][0] * c[1][1] - c[0][1] * c[1][0]);
@@ -311,51 +320,69 @@ impl PairErrors {
         nb: &PartNoise,
         kind: RelationKind,
     ) -> Normalised {
+        let sa = self.spread(wa, na, kind);
+        let sb = self.spread(wb, nb, kind);
+        self.normalised_with(sa.as_ref(), sb.as_ref(), kind)
+    }
+
+    /// One part's share of the covariance `normalised` judges by; `None` for an exact
+    /// part. A caller that judges one pair again and again while only one part's noise
+    /// changes keeps the other's share.
+    pub fn spread(&self, w: &WorldFeatures, n: &PartNoise, kind: RelationKind) -> Option<Spread> {
+        if exact(n) {
+            return None;
+        }
         let (e1, e2) = across(&self.dir);
-        let sa = SLACK_ANGLE_RAD.powi(2);
+        let pose = &w.pose;
+        let l = [
+            pose.rotation.inverse_transform_vector(&e1),
+            pose.rotation.inverse_transform_vector(&e2),
+        ];
+        let s = pose
+            .rotation
+            .inverse_transform_vector(&(self.mid - pose.translation.vector).coords);
+        let row = |d: &Vector3<f64>| {
+            let m = s.cross(&pose.rotation.inverse_transform_vector(d));
+            RowVector6::new(d.x, d.y, d.z, m.x, m.y, m.z)
+        };
+        // Each left product once: this runs for every candidate judged.
+        let r = n.cov.fixed_view::<3, 3>(3, 3);
+        let lr = [l[0].transpose() * r, l[1].transpose() * r];
+        let angle = [(0, 0), (0, 1), (1, 1)].map(|(i, j)| (lr[i] * l[j])[(0, 0)]);
+        let offset = match kind {
+            RelationKind::Coplanar => [quad(&row(&self.dir), &n.cov), 0.0, 0.0],
+            RelationKind::Colinear => {
+                let g = [row(&e1), row(&e2)];
+                let gc = [g[0] * n.cov, g[1] * n.cov];
+                [(0, 0), (0, 1), (1, 1)].map(|(i, j)| (gc[i] * g[j].transpose())[(0, 0)])
+            }
+        };
+        Some(Spread { angle, offset })
+    }
+
+    /// `normalised` from the two parts' shares (`spread`), a's first.
+    pub fn normalised_with(
+        &self,
+        sa: Option<&Spread>,
+        sb: Option<&Spread>,
+        kind: RelationKind,
+    ) -> Normalised {
+        let sa2 = SLACK_ANGLE_RAD.powi(2);
         let so = SLACK_OFFSET_MM.powi(2);
-        let mut ca = [[sa, 0.0], [0.0, sa]];
+        let mut ca = [[sa2, 0.0], [0.0, sa2]];
         let mut co = [[so, 0.0], [0.0, so]];
         let mut co_plane = so;
-        for (w, n) in [(wa, na), (wb, nb)] {
-            if exact(n) {
-                continue;
-            }
-            let pose = &w.pose;
-            let l = [
-                pose.rotation.inverse_transform_vector(&e1),
-                pose.rotation.inverse_transform_vector(&e2),
-            ];
-            let s = pose
-                .rotation
-                .inverse_transform_vector(&(self.mid - pose.translation.vector).coords);
-            let row = |d: &Vector3<f64>| {
-                let m = s.cross(&pose.rotation.inverse_transform_vector(d));
-                RowVector6::new(d.x, d.y, d.z, m.x, m.y, m.z)
-            };
-            // Each left product once: this runs for every candidate judged.
-            let r = n.cov.fixed_view::<3, 3>(3, 3);
-            let lr = [l[0].transpose() * r, l[1].transpose() * r];
-            for (i, j) in [(0, 0), (0, 1), (1, 1)] {
-                let v = (lr[i] * l[j])[(0, 0)];
-                ca[i][j] += v;
-                if i != j {
-                    ca[j][i] += v;
-                }
-            }
+        let add = |c: &mut [[f64; 2]; 2], v: &[f64; 3]| {
+            c[0][0] += v[0];
+            c[0][1] += v[1];
+            c[1][0] += v[1];
+            c[1][1] += v[2];
+        };
+        for s in [sa, sb].into_iter().flatten() {
+            add(&mut ca, &s.angle);
             match kind {
-                RelationKind::Coplanar => co_plane += quad(&row(&self.dir), &n.cov),
-                RelationKind::Colinear => {
-                    let g = [row(&e1), row(&e2)];
-                    let gc = [g[0] * n.cov, g[1] * n.cov];
-                    for (i, j) in [(0, 0), (0, 1), (1, 1)] {
-                        let v = (gc[i] * g[j].transpose())[(0, 0)];
-                        co[i][j] += v;
-                        if i != j {
-                            co[j][i] += v;
-                        }
-                    }
-                }
+                RelationKind::Coplanar => co_plane += s.offset[0],
+                RelationKind::Colinear => add(&mut co, &s.offset),
             }
         }
         let (angle2, _) = mahalanobis_2d(&self.angle_vec, &ca);
@@ -374,7 +401,7 @@ impl PairErrors {
             angle2,
             offset2,
             offset_var,
-            free_dims: free_2d(&ca, sa, FREE_ANGLE_VAR) + free_offset,
+            free_dims: free_2d(&ca, sa2, FREE_ANGLE_VAR) + free_offset,
         }
     }
 

@@ -5,7 +5,7 @@
 
 use super::classify::{classify, Prior};
 use super::gain::{
-    covariance, gain_of, gains, information, observation_noise, posterior_sum,
+    covariance, gain_from, gains, information, observation_noise, posterior_sum,
     relation_information, tau, Gain, PartnerInfo, Posterior,
 };
 use super::mstep::m_step;
@@ -13,7 +13,7 @@ use super::problem::Problem;
 use super::repair::repair;
 use super::Options;
 use crate::geometry::{Pose, Row};
-use crate::graph::errors::{pair_errors, PairErrors, PartNoise, WorldFeatures};
+use crate::graph::errors::{pair_errors, PairErrors, PartNoise, Spread, WorldFeatures};
 use crate::graph::{Candidate, CompatCache, Graph};
 
 /// The state of CEM: candidates, current poses and classification, the relations the
@@ -265,7 +265,9 @@ pub(super) fn enter_part(
     // The open candidates, each with its errors at the current poses once worked out, kept
     // while part k stays where it is: taking an implied relation sharpens the part but does
     // not move it.
-    let mut open: Vec<(usize, Option<PairErrors>)> = mine.iter().map(|&c| (c, None)).collect();
+    // The partner's share of each one's spread is kept with its errors: only part k's
+    // noise changes from one judgement to the next.
+    let mut open: Vec<(usize, Option<Judged>)> = mine.iter().map(|&c| (c, None)).collect();
     loop {
         let wk = WorldFeatures::new(p.type_of(k), &x[k]);
         let nk = PartNoise {
@@ -283,20 +285,27 @@ pub(super) fn enter_part(
             let cand = &graph.candidates[c];
             let j = if cand.a == k { cand.b } else { cand.a };
             let wj = world[j].as_ref().expect("active part");
-            let (wa, na, wb, nb) = if cand.a == k {
-                (&wk, &nk, wj, &others[j])
+            let kind = cand.kind();
+            let (e, sj) = e.unwrap_or_else(|| {
+                let (wa, wb) = if cand.a == k { (&wk, wj) } else { (wj, &wk) };
+                let e = pair_errors(wa, wb, cand.pair);
+                let sj = e.spread(wj, &others[j], kind);
+                (e, sj)
+            });
+            let sk = e.spread(&wk, &nk, kind);
+            let n = if cand.a == k {
+                e.normalised_with(sk.as_ref(), sj.as_ref(), kind)
             } else {
-                (wj, &others[j], &wk, &nk)
+                e.normalised_with(sj.as_ref(), sk.as_ref(), kind)
             };
-            let e = e.unwrap_or_else(|| pair_errors(wa, wb, cand.pair));
-            let gain = gain_of(p, &e, wa, na, wb, nb, cand, None, opts);
+            let gain = gain_from(p, &n, None, cand, opts);
             if gain.evidence > 0.0 && best.is_none_or(|b| gain.evidence > b.1) {
                 best = Some((c, gain.evidence, gain.decision, e));
             }
             // Each relation taken only sharpens the part, so a candidate far outside its
             // deviation now will not come back within it: stop judging it.
-            if gain.evidence > -tau(opts, cand.kind()) {
-                still_open.push((c, Some(e)));
+            if gain.evidence > -tau(opts, kind) {
+                still_open.push((c, Some((e, sj))));
             }
         }
         open = still_open;
@@ -353,6 +362,10 @@ pub(super) fn enter_part(
         }
     }
 }
+
+/// An open candidate's errors at the current poses and the partner's share of their
+/// spread (`enter_part`).
+type Judged = (PairErrors, Option<Spread>);
 
 /// A candidate's gain once part k has been refitted to take it, the others held.
 ///

@@ -15,7 +15,7 @@
 use super::problem::Problem;
 use super::Options;
 use crate::geometry::{Pose, RelationKind, Row};
-use crate::graph::errors::{pair_errors, PairErrors, PartNoise, WorldFeatures};
+use crate::graph::errors::{pair_errors, Normalised, PairErrors, PartNoise, WorldFeatures};
 use crate::graph::{Candidate, Graph};
 use nalgebra::Matrix6;
 use std::collections::HashMap;
@@ -124,17 +124,40 @@ pub(super) fn gain_of(
 ) -> Gain {
     let kind = c.kind();
     let n = e.normalised(wa, na, wb, nb, kind);
+    let held_dims = held.map(|held| {
+        move || {
+            let (ha, hb) = held();
+            e.normalised(wa, &ha, wb, &hb, kind).free_dims
+        }
+    });
+    gain_from(
+        p,
+        &n,
+        held_dims.as_ref().map(|f| f as &dyn Fn() -> usize),
+        c,
+        opts,
+    )
+}
+
+/// `gain_of` from the candidate's errors already normalised (`PairErrors::normalised`);
+/// `held_dims`, where given, counts the free dimensions with the noise of `gain_of`'s
+/// `held`.
+pub(super) fn gain_from(
+    p: &Problem,
+    n: &Normalised,
+    held_dims: Option<&dyn Fn() -> usize>,
+    c: &Candidate,
+    opts: &Options,
+) -> Gain {
+    let kind = c.kind();
     let (a2, o2, vo) = (n.angle2, n.offset2, n.offset_var);
     // The free dimensions only choose the gate's quantile. Within the smallest quantile the
     // gate passes, beyond the largest it fails, whichever it is; a failing candidate's
     // gain is negative either way, and only positive gains are chosen. So the noise that
     // counts them (two 6 × 6 inverses) is asked for only in between.
     let undecided = a2 + o2 >= chi2_999(1) && a2 + o2 <= chi2_999(4);
-    let free_dims = match held {
-        Some(held) if undecided => {
-            let (ha, hb) = held();
-            e.normalised(wa, &ha, wb, &hb, kind).free_dims
-        }
+    let free_dims = match held_dims {
+        Some(held_dims) if undecided => held_dims(),
         _ => n.free_dims,
     };
     let (evidence, decision, linear_cost) = if opts.offset_spread {
