@@ -12,6 +12,7 @@
 
 #[path = "browser/cdp.rs"]
 mod cdp;
+mod common;
 #[path = "browser/daemon_live.rs"]
 mod daemon_live;
 #[path = "browser/report_live.rs"]

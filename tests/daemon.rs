@@ -34,7 +34,7 @@ use teachcell::eval::tasks::paper_tasks;
 use teachcell::plan::PoseRecord;
 
 mod common;
-use common::Scratch;
+use common::{free_port, Scratch};
 
 const BIN: &str = env!("CARGO_BIN_EXE_teachcell");
 
@@ -181,12 +181,4 @@ fn ids(status: &Value) -> Vec<String> {
         .iter()
         .map(|p| p["id"].as_str().unwrap().to_string())
         .collect()
-}
-
-fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
 }

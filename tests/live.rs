@@ -6,6 +6,7 @@
 //! sheet, `replay` the replayed demonstration, `verdicts` the plan in words and the sim's
 //! verdicts, `daemon` the daemon's own view.
 
+mod common;
 #[path = "live/daemon.rs"]
 mod daemon;
 #[path = "live/picture.rs"]

@@ -8,17 +8,10 @@ use std::path::Path;
 use std::process::{Child, Command, Stdio};
 
 use super::cdp::{base64_decode, Browser, Cdp};
+use super::common::free_port;
 use super::{chromium, wait_for, WAIT};
 
 const BIN: &str = env!("CARGO_BIN_EXE_teachcell");
-
-fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
-}
 
 /// A child process of this test, killed when dropped (by its own id, nothing else).
 struct Proc(Child);

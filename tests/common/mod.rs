@@ -1,4 +1,6 @@
-//! What several integration tests share: a scratch directory per test.
+//! What several integration tests share: a scratch directory per test, a free port.
+//! Each test binary compiles its own copy and uses some of it.
+#![allow(dead_code)]
 
 use std::path::{Path, PathBuf};
 
@@ -30,4 +32,14 @@ impl Drop for Scratch {
             let _ = std::fs::remove_dir_all(&self.0);
         }
     }
+}
+
+/// A loopback port nothing listens on when asked (the system's choice), for a server the
+/// test starts.
+pub fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
 }

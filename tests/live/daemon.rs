@@ -5,6 +5,7 @@ use std::time::Duration;
 
 use teachcell::eval::{noise::observe, tasks::paper_tasks};
 
+use super::common::free_port;
 use super::{catalog, WAIT};
 
 /// The daemon with its live view on, no camera, its controller at `controller_port`.
@@ -21,14 +22,6 @@ fn daemon_config(dir: &Path, live_port: u16, controller_port: u16) -> String {
         root.join("config/parts.toml").display().to_string(),
         dir.join("state").display().to_string(),
     )
-}
-
-fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
 }
 
 /// `teachcell run`, killed when dropped.
