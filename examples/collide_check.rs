@@ -4,7 +4,7 @@
 //! Usage: collide_check [LEVEL] (0..3; all when omitted); KIT2=1 for the second kit.
 mod common;
 use teachcell::eval::metrics::score;
-use teachcell::eval::{noise::observe, noise::LEVELS, paper::truth_relations};
+use teachcell::eval::paper::truth_relations;
 use teachcell::geometry::Pose;
 use teachcell::graph::{Candidate, CompatCache};
 use teachcell::infer::{refine, run, spanning, Method, Options, Prior, Problem};
@@ -25,63 +25,61 @@ fn main() {
     let (mut bad_hit, mut bad, mut good_hit, mut good) = (0, 0, 0, 0);
     let mut fsum = [0.0f64; 4];
     let mut etsum = [0.0f64; 4];
-    for (ti, task) in tasks.iter().enumerate() {
-        for (li, &(st, sr)) in LEVELS.iter().enumerate() {
-            if lv.is_some_and(|l| l != li) {
-                continue;
-            }
-            for k in 0..5u64 {
-                let seed = 1000 * ti as u64 + 100 * li as u64 + k;
-                let s = observe(&task.scene, st, sr, seed);
-                let p = Problem::new(&cat, &s);
-                let truth = truth_relations(&p, &s);
-                let tx: Vec<Pose> = s
-                    .parts
-                    .iter()
-                    .map(|q| q.truth.unwrap_or(q.world_from_part))
-                    .collect();
-                let mut t_sink = sinking(&p, &tx, &truth);
-                for i in teachcell::infer::unsupported(&p, &tx, &truth) {
-                    t_sink.push((i, i, 0.0));
-                }
-                let opts = Options {
-                    solids: std::env::var("NOSOLIDS").is_err(),
-                    ..Options::default()
-                };
-                let o = run(&p, Method::Ag(Prior::ExactPair), &opts, &mut cache);
-                let sc = score(&s, &o.poses, &o.relations, &truth);
-                let mut sink = sinking(&p, &o.poses, &o.relations);
-                for i in teachcell::infer::unsupported(&p, &o.poses, &o.relations) {
-                    sink.push((i, i, 0.0));
-                }
-                let names: Vec<String> = sink
-                    .iter()
-                    .map(|(a, b, d)| format!("{}-{} {:.1}", s.parts[*a].id, s.parts[*b].id, d))
-                    .collect();
-                fsum[li] += sc.f / ntrials;
-                etsum[li] += sc.err_trans / ntrials;
-                if sc.f < 0.999 {
-                    bad += 1;
-                    bad_hit += usize::from(!sink.is_empty());
-                } else {
-                    good += 1;
-                    good_hit += usize::from(!sink.is_empty());
-                }
-                // The observations' χ² at AG's answer and at eq. 10 with the true
-                // relations: where AG's is lower, the observations alone prefer it.
-                let limit = refine(&p, &p.obs, &spanning(&p, &truth), 50);
-                let lsc = score(&s, &limit.poses, &truth, &truth);
-                // The part whose squared translation error exceeds its error at the limit by
-                // the most, and by how much (mm²): what keeps err_trans above the limit's.
-                let (worst, worst_d2) = (0..s.parts.len())
-                    .map(|i| {
-                        let t = s.parts[i].truth.unwrap_or(s.parts[i].world_from_part);
-                        let d =
-                            |x: &Pose| (x.translation.vector - t.translation.vector).norm_squared();
-                        (i, d(&o.poses[i]) - d(&limit.poses[i]))
-                    })
-                    .fold((0, f64::MIN), |a, b| if b.1 > a.1 { b } else { a });
-                println!(
+    for common::Trial {
+        task,
+        li,
+        seed,
+        scene: s,
+    } in common::trials(&tasks, lv)
+    {
+        let p = Problem::new(&cat, &s);
+        let truth = truth_relations(&p, &s);
+        let tx: Vec<Pose> = s
+            .parts
+            .iter()
+            .map(|q| q.truth.unwrap_or(q.world_from_part))
+            .collect();
+        let mut t_sink = sinking(&p, &tx, &truth);
+        for i in teachcell::infer::unsupported(&p, &tx, &truth) {
+            t_sink.push((i, i, 0.0));
+        }
+        let opts = Options {
+            solids: std::env::var("NOSOLIDS").is_err(),
+            ..Options::default()
+        };
+        let o = run(&p, Method::Ag(Prior::ExactPair), &opts, &mut cache);
+        let sc = score(&s, &o.poses, &o.relations, &truth);
+        let mut sink = sinking(&p, &o.poses, &o.relations);
+        for i in teachcell::infer::unsupported(&p, &o.poses, &o.relations) {
+            sink.push((i, i, 0.0));
+        }
+        let names: Vec<String> = sink
+            .iter()
+            .map(|(a, b, d)| format!("{}-{} {:.1}", s.parts[*a].id, s.parts[*b].id, d))
+            .collect();
+        fsum[li] += sc.f / ntrials;
+        etsum[li] += sc.err_trans / ntrials;
+        if sc.f < 0.999 {
+            bad += 1;
+            bad_hit += usize::from(!sink.is_empty());
+        } else {
+            good += 1;
+            good_hit += usize::from(!sink.is_empty());
+        }
+        // The observations' χ² at AG's answer and at eq. 10 with the true
+        // relations: where AG's is lower, the observations alone prefer it.
+        let limit = refine(&p, &p.obs, &spanning(&p, &truth), 50);
+        let lsc = score(&s, &limit.poses, &truth, &truth);
+        // The part whose squared translation error exceeds its error at the limit by
+        // the most, and by how much (mm²): what keeps err_trans above the limit's.
+        let (worst, worst_d2) = (0..s.parts.len())
+            .map(|i| {
+                let t = s.parts[i].truth.unwrap_or(s.parts[i].world_from_part);
+                let d = |x: &Pose| (x.translation.vector - t.translation.vector).norm_squared();
+                (i, d(&o.poses[i]) - d(&limit.poses[i]))
+            })
+            .fold((0, f64::MIN), |a, b| if b.1 > a.1 { b } else { a });
+        println!(
                     "{} N{} seed {seed}: F {:.3} et {:.2} (limit {:.2}; most {} {:+.1}) er {:.3} (limit {:.3}) chi2 ag {:.1} truth {:.1} truth-sinks {} sinks [{}]",
                     task.name,
                     li + 1,
@@ -97,8 +95,6 @@ fn main() {
                     t_sink.len(),
                     names.join(", ")
                 );
-            }
-        }
     }
     println!("mean F {:.4?} mean err_trans {:.3?}", fsum, etsum);
     println!("wrong trials with a sink: {bad_hit} of {bad}; right trials with a sink: {good_hit} of {good}");

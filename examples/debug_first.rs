@@ -1,7 +1,8 @@
 //! Development aid: the first classification round of AG on one evaluation trial, with
-//! every chosen relation that is not true (usage: debug_first TASK LEVEL SEED).
-use teachcell::catalog::parse_catalog;
-use teachcell::eval::{noise::observe, paper::truth_relations, tasks::paper_tasks};
+//! every chosen relation that is not true (usage: debug_first TASK LEVEL SEED; KIT2=1 for
+//! the second kit).
+mod common;
+use teachcell::eval::{noise::observe, paper::truth_relations};
 use teachcell::graph::CompatCache;
 use teachcell::infer::classify::{classify, Prior};
 use teachcell::infer::gain::{gains, observation_noise};
@@ -11,12 +12,8 @@ fn main() {
     let ti: usize = args[1].parse().unwrap();
     let lvl: f64 = args[2].parse().unwrap();
     let seed: u64 = args[3].parse().unwrap();
-    let cat = parse_catalog(
-        &std::fs::read_to_string("config/parts.toml").unwrap(),
-        "parts",
-    )
-    .unwrap();
-    let tasks = paper_tasks(&cat).unwrap();
+    // KIT2=1: the second kit's catalogue and tasks (`eval kit2`) instead.
+    let (cat, tasks) = common::kit();
     let s = observe(&tasks[ti].scene, lvl, lvl, seed);
     let p = Problem::new(&cat, &s);
     let truth = truth_relations(&p, &s);
@@ -36,23 +33,7 @@ fn main() {
         .map(|g| g.decision)
         .collect();
     let next = classify(&graph, &g, Prior::ExactPair);
-    let name = |c: &teachcell::graph::Candidate| {
-        let (ta, tb) = (p.type_of(c.a), p.type_of(c.b));
-        let (fa, fb) = match c.kind() {
-            teachcell::geometry::RelationKind::Coplanar => {
-                (&ta.planes[c.pair.fa].name, &tb.planes[c.pair.fb].name)
-            }
-            _ => (&ta.axes[c.pair.fa].name, &tb.axes[c.pair.fb].name),
-        };
-        format!(
-            "{} {}.{} ~ {}.{}",
-            c.kind().as_str(),
-            s.parts[c.a].id,
-            fa,
-            s.parts[c.b].id,
-            fb
-        )
-    };
+    let name = |c: &teachcell::graph::Candidate| common::candidate_name(&p, &s, c);
     for (k, c) in graph.candidates.iter().enumerate() {
         let t = truth.contains(c);
         if next[k] != t {

@@ -12,23 +12,7 @@ fn main() {
     let s = observe(&tasks[ti].scene, lvl, lvl, seed);
     let p = Problem::new(&cat, &s);
     let truth = truth_relations(&p, &s);
-    let name = |c: &teachcell::graph::Candidate| {
-        let (ta, tb) = (p.type_of(c.a), p.type_of(c.b));
-        let (fa, fb) = match c.kind() {
-            teachcell::geometry::RelationKind::Coplanar => {
-                (&ta.planes[c.pair.fa].name, &tb.planes[c.pair.fb].name)
-            }
-            _ => (&ta.axes[c.pair.fa].name, &tb.axes[c.pair.fb].name),
-        };
-        format!(
-            "{} {}.{} ~ {}.{}",
-            c.kind().as_str(),
-            s.parts[c.a].id,
-            fa,
-            s.parts[c.b].id,
-            fb
-        )
-    };
+    let name = |c: &teachcell::graph::Candidate| common::candidate_name(&p, &s, c);
     let mut cache = CompatCache::new();
     for m in [Method::Ag(Prior::ExactPair), Method::Rdv] {
         let o = run(&p, m, &Options::default(), &mut cache);

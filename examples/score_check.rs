@@ -7,7 +7,7 @@
 //! Usage: score_check [LEVEL] (0..3; all when omitted).
 mod common;
 use teachcell::eval::metrics::score;
-use teachcell::eval::{noise::observe, noise::LEVELS, paper::truth_relations};
+use teachcell::eval::paper::truth_relations;
 use teachcell::geometry::Pose;
 use teachcell::graph::{Candidate, CompatCache, Graph};
 use teachcell::infer::gain::{gains, observation_noise};
@@ -42,40 +42,36 @@ fn main() {
     let opts = Options::default();
     let mut cache = CompatCache::new();
     let (mut search, mut model) = (0, 0);
-    for (ti, task) in tasks.iter().enumerate() {
-        for (li, &(st, sr)) in LEVELS.iter().enumerate() {
-            if lv.is_some_and(|l| l != li) {
-                continue;
-            }
-            for k in 0..5u64 {
-                let seed = 1000 * ti as u64 + 100 * li as u64 + k;
-                let s = observe(&task.scene, st, sr, seed);
-                let p = Problem::new(&cat, &s);
-                let truth = truth_relations(&p, &s);
-                let o = run(&p, Method::Ag(Prior::ExactPair), &opts, &mut cache);
-                let sc = score(&s, &o.poses, &o.relations, &truth);
-                if sc.f >= 0.999 {
-                    continue;
-                }
-                let noise = observation_noise(&p);
-                let graph =
-                    teachcell::graph::build(&cat, &s, &p.obs, &noise, opts.gate_k, &mut cache);
-                let limit = refine(&p, &p.obs, &spanning(&p, &truth), 50);
-                let (ja, ma) = objective(&p, &graph, &o.poses, &o.relations, &opts);
-                let (jt, mt) = objective(&p, &graph, &limit.poses, &truth, &opts);
-                let verdict = if jt > ja {
-                    search += 1;
-                    "SEARCH"
-                } else {
-                    model += 1;
-                    "model"
-                };
-                println!(
+    for common::Trial {
+        task,
+        li,
+        seed,
+        scene: s,
+    } in common::trials(&tasks, lv)
+    {
+        let p = Problem::new(&cat, &s);
+        let truth = truth_relations(&p, &s);
+        let o = run(&p, Method::Ag(Prior::ExactPair), &opts, &mut cache);
+        let sc = score(&s, &o.poses, &o.relations, &truth);
+        if sc.f >= 0.999 {
+            continue;
+        }
+        let noise = observation_noise(&p);
+        let graph = teachcell::graph::build(&cat, &s, &p.obs, &noise, opts.gate_k, &mut cache);
+        let limit = refine(&p, &p.obs, &spanning(&p, &truth), 50);
+        let (ja, ma) = objective(&p, &graph, &o.poses, &o.relations, &opts);
+        let (jt, mt) = objective(&p, &graph, &limit.poses, &truth, &opts);
+        let verdict = if jt > ja {
+            search += 1;
+            "SEARCH"
+        } else {
+            model += 1;
+            "model"
+        };
+        println!(
                     "{} N{} seed {seed}: F {:.3} et {:.2}  J ag {ja:.2} truth {jt:.2}  {verdict}  (not candidates: ag {ma}, truth {mt})",
                     task.name, li + 1, sc.f, sc.err_trans
                 );
-            }
-        }
     }
     println!("wrong trials the truth scores higher on (search): {search}; AG's answer higher (model): {model}");
 }
