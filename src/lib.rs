@@ -19,4 +19,5 @@ pub mod rapid;
 pub mod report;
 pub mod scene;
 pub mod sim;
+pub mod tomldoc;
 pub mod vision;

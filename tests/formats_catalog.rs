@@ -268,6 +268,17 @@ fn colour_out_of_range() {
     expect_err("color_range.toml", "part[0].color[2]", Some(5), "0 to 255");
 }
 
+/// TOML's integers are 64-bit, and a reader must reject what does not fit (one past i64::MAX).
+#[test]
+fn integer_beyond_64_bits() {
+    expect_err(
+        "integer_range.toml",
+        "part[0].color[2]",
+        Some(5),
+        "integer 9223372036854775808 is out of range",
+    );
+}
+
 #[test]
 fn unknown_shape_kind() {
     expect_err(

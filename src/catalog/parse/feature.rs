@@ -4,10 +4,10 @@
 
 use nalgebra::Point3;
 
-use super::{Cx, Node, Res, Samples, SAMPLE_TOL_MM};
+use super::{Doc, Node, Res, Samples, SAMPLE_TOL_MM};
 use crate::catalog::{AxisFeature, PlaneFeature};
 
-impl<'t> Cx<'t> {
+impl<'t> Doc<'t> {
     /// The `samples` array of a feature, with each sample's node for error reporting.
     fn sample_points<'a, 'i>(
         &self,

@@ -6,10 +6,10 @@ use std::collections::HashMap;
 
 use nalgebra::{Isometry3, Vector3};
 
-use super::{Cx, Node, Res, CATALOG_FORMAT};
+use super::{Doc, Node, Res, CATALOG_FORMAT};
 use crate::catalog::{Catalog, Grasp, PartType, Shape, ShapeKind, Symmetry};
 
-impl<'t> Cx<'t> {
+impl<'t> Doc<'t> {
     pub(super) fn catalog(&self, root: &Node) -> Res<Catalog> {
         let format = self.req(root, "format")?;
         let f = self.string(&format)?;

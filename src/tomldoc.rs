@@ -1,0 +1,312 @@
+//! A TOML file walked as toml's spanned document (`DeTable`) rather than through serde
+//! derive, so that every error names the file, the field's path (`part[3].plane[1]
+//! .samples[2]`) and the line it sits on. The catalogue and the cell configuration are read
+//! this way; each of their readers adds its own structure as methods on `Doc`, and every
+//! rule of formats.md §0 about values (finite numbers, unit vectors and quaternions within
+//! 1e-6, integer literals where numbers go) lives here once.
+
+use std::fmt;
+use std::ops::Range;
+
+use nalgebra::{Isometry3, Point3, Quaternion, Translation3, Unit, UnitQuaternion, Vector3};
+use toml::de::{DeTable, DeValue};
+
+/// Tolerance on unit quaternions, normals and directions (formats.md §0).
+pub const UNIT_TOL: f64 = 1e-6;
+
+/// One problem with a file. Displayed as `{file}:{line}: {path}: {message}`; the line is
+/// left out when unknown and the path when the problem is not tied to a field (syntax errors).
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{file}{}: {}{message}", fmt_line(.line), fmt_path(.path))]
+pub struct ReadError {
+    pub file: String,
+    /// Field path counted from 0, e.g. `part[3].plane[1].samples[2]`; empty for syntax errors.
+    pub path: String,
+    /// 1-based line of the field in the TOML text.
+    pub line: Option<usize>,
+    pub message: String,
+}
+
+fn fmt_line(line: &Option<usize>) -> String {
+    line.map(|l| format!(":{l}")).unwrap_or_default()
+}
+
+fn fmt_path(path: &str) -> String {
+    if path.is_empty() {
+        String::new()
+    } else {
+        format!("{path}: ")
+    }
+}
+
+pub type Res<T> = Result<T, ReadError>;
+
+/// A value in the document together with where it is: its path and its line.
+pub struct Node<'a, 'i> {
+    pub value: &'a DeValue<'i>,
+    pub path: String,
+    pub line: Option<usize>,
+    /// Byte offset, for readers that keep names in file order.
+    pub start: usize,
+}
+
+/// The text being read and the name its errors give it.
+pub struct Doc<'t> {
+    text: &'t str,
+    file: &'t str,
+}
+
+impl<'t> Doc<'t> {
+    pub fn new(text: &'t str, file: &'t str) -> Self {
+        Doc { text, file }
+    }
+
+    /// The document's root table, or its syntax error.
+    pub fn parse(&self) -> Res<DeValue<'t>> {
+        let doc = DeTable::parse(self.text).map_err(|e| ReadError {
+            file: self.file.to_string(),
+            path: String::new(),
+            line: e.span().map(|s| self.line_of(s.start)),
+            message: format!("TOML syntax error: {}", e.message()),
+        })?;
+        Ok(DeValue::Table(doc.into_inner()))
+    }
+
+    /// The root as a node. It has no header line, so errors about missing top-level keys
+    /// carry no line.
+    pub fn root<'a, 'i>(value: &'a DeValue<'i>) -> Node<'a, 'i> {
+        Node {
+            value,
+            path: String::new(),
+            line: None,
+            start: 0,
+        }
+    }
+
+    fn line_of(&self, offset: usize) -> usize {
+        let end = offset.min(self.text.len());
+        self.text.as_bytes()[..end]
+            .iter()
+            .filter(|&&b| b == b'\n')
+            .count()
+            + 1
+    }
+
+    pub fn err<T>(&self, path: &str, line: Option<usize>, message: impl fmt::Display) -> Res<T> {
+        Err(ReadError {
+            file: self.file.to_string(),
+            path: path.to_string(),
+            line,
+            message: message.to_string(),
+        })
+    }
+
+    pub fn fail<T>(&self, node: &Node, message: impl fmt::Display) -> Res<T> {
+        self.err(&node.path, node.line, message)
+    }
+
+    fn node<'a, 'i>(
+        &self,
+        value: &'a DeValue<'i>,
+        path: String,
+        span: Range<usize>,
+    ) -> Node<'a, 'i> {
+        Node {
+            value,
+            path,
+            line: Some(self.line_of(span.start)),
+            start: span.start,
+        }
+    }
+
+    pub fn table<'a, 'i>(&self, node: &Node<'a, 'i>) -> Res<&'a DeTable<'i>> {
+        match node.value {
+            DeValue::Table(t) => Ok(t),
+            other => self.fail(node, format!("expected a table, found {}", a_type(other))),
+        }
+    }
+
+    fn child_path(parent: &Node, key: &str) -> String {
+        if parent.path.is_empty() {
+            key.to_string()
+        } else {
+            format!("{}.{key}", parent.path)
+        }
+    }
+
+    /// An optional field of a table; the line is that of its key, which is where a reader
+    /// looks for it even when the value spans several lines.
+    pub fn field<'a, 'i>(&self, parent: &Node<'a, 'i>, key: &str) -> Res<Option<Node<'a, 'i>>> {
+        let table = self.table(parent)?;
+        Ok(table.get_key_value(key).map(|(k, v)| Node {
+            value: v.get_ref(),
+            path: Self::child_path(parent, key),
+            line: Some(self.line_of(k.span().start)),
+            start: k.span().start,
+        }))
+    }
+
+    /// A required field; when it is missing, the error points at the table that lacks it.
+    pub fn req<'a, 'i>(&self, parent: &Node<'a, 'i>, key: &str) -> Res<Node<'a, 'i>> {
+        match self.field(parent, key)? {
+            Some(n) => Ok(n),
+            None => self.err(
+                &Self::child_path(parent, key),
+                parent.line,
+                "missing required field",
+            ),
+        }
+    }
+
+    pub fn array<'a, 'i>(&self, node: &Node<'a, 'i>) -> Res<Vec<Node<'a, 'i>>> {
+        match node.value {
+            DeValue::Array(a) => Ok(a
+                .iter()
+                .enumerate()
+                .map(|(i, v)| self.node(v.get_ref(), format!("{}[{i}]", node.path), v.span()))
+                .collect()),
+            other => self.fail(node, format!("expected an array, found {}", a_type(other))),
+        }
+    }
+
+    /// An optional array of tables (`[[part.plane]]` or an inline array); absent means empty.
+    pub fn tables<'a, 'i>(&self, parent: &Node<'a, 'i>, key: &str) -> Res<Vec<Node<'a, 'i>>> {
+        let Some(n) = self.field(parent, key)? else {
+            return Ok(Vec::new());
+        };
+        let items = self.array(&n)?;
+        for item in &items {
+            self.table(item)?;
+        }
+        Ok(items)
+    }
+
+    pub fn string<'a>(&self, node: &Node<'a, '_>) -> Res<&'a str> {
+        match node.value {
+            DeValue::String(s) => Ok(s.as_ref()),
+            other => self.fail(node, format!("expected a string, found {}", a_type(other))),
+        }
+    }
+
+    /// A string that must not be empty.
+    pub fn name(&self, node: &Node) -> Res<String> {
+        let s = self.string(node)?;
+        if s.is_empty() {
+            return self.fail(node, "must not be empty");
+        }
+        Ok(s.to_string())
+    }
+
+    /// An integer within TOML's 64-bit range, which a reader must reject beyond.
+    pub fn integer(&self, node: &Node) -> Res<i64> {
+        match node.value {
+            DeValue::Integer(i) => match i64::from_str_radix(i.as_str(), i.radix()) {
+                Ok(v) => Ok(v),
+                Err(_) => self.fail(node, format!("integer {i} is out of range")),
+            },
+            other => self.fail(
+                node,
+                format!("expected an integer, found {}", a_type(other)),
+            ),
+        }
+    }
+
+    /// A finite number; integer literals are accepted (§0) and nan/inf rejected.
+    pub fn number(&self, node: &Node) -> Res<f64> {
+        let v = match node.value {
+            DeValue::Integer(_) => self.integer(node)? as f64,
+            DeValue::Float(f) => match f.as_str().parse::<f64>() {
+                Ok(v) => v,
+                Err(_) => return self.fail(node, format!("cannot read number {f}")),
+            },
+            other => return self.fail(node, format!("expected a number, found {}", a_type(other))),
+        };
+        if !v.is_finite() {
+            return self.fail(node, format!("expected a finite number, found {v}"));
+        }
+        Ok(v)
+    }
+
+    pub fn positive(&self, node: &Node) -> Res<f64> {
+        let v = self.number(node)?;
+        if v <= 0.0 {
+            return self.fail(node, format!("must be positive, found {v}"));
+        }
+        Ok(v)
+    }
+
+    pub fn numbers<const N: usize>(&self, node: &Node) -> Res<[f64; N]> {
+        let items = self.array(node)?;
+        if items.len() != N {
+            return self.fail(node, format!("expected {N} numbers, found {}", items.len()));
+        }
+        let mut out = [0.0; N];
+        for (o, item) in out.iter_mut().zip(&items) {
+            *o = self.number(item)?;
+        }
+        Ok(out)
+    }
+
+    pub fn point(&self, node: &Node) -> Res<Point3<f64>> {
+        let [x, y, z] = self.numbers::<3>(node)?;
+        Ok(Point3::new(x, y, z))
+    }
+
+    /// A unit vector, kept exactly as written: the tolerance check replaces normalising.
+    pub fn unit(&self, node: &Node) -> Res<Unit<Vector3<f64>>> {
+        let [x, y, z] = self.numbers::<3>(node)?;
+        let v = Vector3::new(x, y, z);
+        let norm = v.norm();
+        if (norm - 1.0).abs() > UNIT_TOL {
+            return self.fail(
+                node,
+                format!("must be a unit vector (norm within {UNIT_TOL:e} of 1), found norm {norm}"),
+            );
+        }
+        Ok(Unit::new_unchecked(v))
+    }
+
+    /// A pose table `{ t = [x, y, z], q = [w, x, y, z] }`, the quaternion unit within
+    /// the tolerance and kept as written.
+    pub fn pose(&self, node: &Node) -> Res<Isometry3<f64>> {
+        self.table(node)?;
+        let t = self.numbers::<3>(&self.req(node, "t")?)?;
+        let qn = self.req(node, "q")?;
+        let [w, x, y, z] = self.numbers::<4>(&qn)?;
+        let q = Quaternion::new(w, x, y, z);
+        let norm = q.norm();
+        if (norm - 1.0).abs() > UNIT_TOL {
+            return self.fail(
+                &qn,
+                format!(
+                    "quaternion must be unit (norm within {UNIT_TOL:e} of 1), found norm {norm}"
+                ),
+            );
+        }
+        Ok(Isometry3::from_parts(
+            Translation3::new(t[0], t[1], t[2]),
+            UnitQuaternion::new_unchecked(q),
+        ))
+    }
+
+    /// An optional pose field; absent is the identity.
+    pub fn opt_pose(&self, parent: &Node, key: &str) -> Res<Isometry3<f64>> {
+        match self.field(parent, key)? {
+            Some(n) => self.pose(&n),
+            None => Ok(Isometry3::identity()),
+        }
+    }
+}
+
+/// A TOML type with its article, for messages.
+fn a_type(v: &DeValue) -> &'static str {
+    match v {
+        DeValue::String(_) => "a string",
+        DeValue::Integer(_) => "an integer",
+        DeValue::Float(_) => "a float",
+        DeValue::Boolean(_) => "a boolean",
+        DeValue::Datetime(_) => "a datetime",
+        DeValue::Array(_) => "an array",
+        DeValue::Table(_) => "a table",
+    }
+}
