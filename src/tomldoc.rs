@@ -8,11 +8,11 @@
 use std::fmt;
 use std::ops::Range;
 
-use nalgebra::{Isometry3, Point3, Quaternion, Translation3, Unit, UnitQuaternion, Vector3};
+use crate::geometry::unit_quaternion;
+use nalgebra::{Isometry3, Point3, Quaternion, Translation3, Unit, Vector3};
 use toml::de::{DeTable, DeValue};
 
-/// Tolerance on unit quaternions, normals and directions (formats.md §0).
-pub const UNIT_TOL: f64 = 1e-6;
+use crate::geometry::UNIT_TOL;
 
 /// One problem with a file. Displayed as `{file}:{line}: {path}: {message}`; the line is
 /// left out when unknown and the path when the problem is not tied to a field (syntax errors).
@@ -273,19 +273,13 @@ impl<'t> Doc<'t> {
         let t = self.numbers::<3>(&self.req(node, "t")?)?;
         let qn = self.req(node, "q")?;
         let [w, x, y, z] = self.numbers::<4>(&qn)?;
-        let q = Quaternion::new(w, x, y, z);
-        let norm = q.norm();
-        if (norm - 1.0).abs() > UNIT_TOL {
-            return self.fail(
-                &qn,
-                format!(
-                    "quaternion must be unit (norm within {UNIT_TOL:e} of 1), found norm {norm}"
-                ),
-            );
-        }
+        let q = match unit_quaternion(Quaternion::new(w, x, y, z)) {
+            Ok(q) => q,
+            Err(message) => return self.fail(&qn, message),
+        };
         Ok(Isometry3::from_parts(
             Translation3::new(t[0], t[1], t[2]),
-            UnitQuaternion::new_unchecked(q),
+            q,
         ))
     }
 

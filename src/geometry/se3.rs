@@ -1,7 +1,23 @@
 //! SE(3) helpers: the retraction used by every optimiser, SO(3) exp/log and the right
 //! Jacobian the observation residual needs to stay exact away from small angles.
 
-use nalgebra::{Isometry3, Matrix3, Translation3, UnitQuaternion, Vector3, Vector6};
+use nalgebra::{Isometry3, Matrix3, Quaternion, Translation3, UnitQuaternion, Vector3, Vector6};
+
+/// Tolerance on unit quaternions, normals and directions at every interface (formats.md
+/// §0): readers reject what is further off and never renormalise.
+pub const UNIT_TOL: f64 = 1e-6;
+
+/// `q` (w first) as a unit quaternion kept exactly as written, or, when its norm is off 1
+/// by more than `UNIT_TOL`, the message every reader gives.
+pub fn unit_quaternion(q: Quaternion<f64>) -> Result<UnitQuaternion<f64>, String> {
+    let norm = q.norm();
+    if (norm - 1.0).abs() > UNIT_TOL {
+        return Err(format!(
+            "quaternion must be unit (norm within {UNIT_TOL:e} of 1), found norm {norm}"
+        ));
+    }
+    Ok(UnitQuaternion::new_unchecked(q))
+}
 
 /// A rigid transform; named by what it maps, e.g. `world_from_part`.
 pub type Pose = Isometry3<f64>;

@@ -5,7 +5,7 @@
 use super::types::{Action, Plan, PoseRecord, PLAN_FORMAT};
 use std::collections::HashSet;
 
-const UNIT_TOL: f64 = 1e-6;
+use crate::geometry::UNIT_TOL;
 
 /// Displayed as `{file}[:{line}:{column}]: {path}: {message}`.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]

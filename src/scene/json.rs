@@ -12,7 +12,7 @@ pub use write::{write_result, write_scene};
 use std::collections::HashMap;
 use std::fmt;
 
-use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
+use nalgebra::{Isometry3, Quaternion, Translation3};
 use serde_json::Value;
 
 use super::{
@@ -24,8 +24,7 @@ use crate::catalog::Catalog;
 pub const SCENE_FORMAT: &str = "teachcell.scene/1";
 pub const RESULT_FORMAT: &str = "teachcell.result/1";
 
-/// Tolerance on the norm of a quaternion (formats.md §0).
-const UNIT_TOL: f64 = 1e-6;
+use crate::geometry::{unit_quaternion, UNIT_TOL};
 
 /// One problem with a scene or result file. Displayed as `{file}: {path}: {message}`; JSON
 /// syntax errors have no path but a position: `{file}:{line}:{column}: {message}`.
@@ -415,20 +414,11 @@ impl Cx<'_> {
         let [tx, ty, tz] = self.numbers::<3>(&self.req(node, "t")?)?;
         let q_node = self.req(node, "q")?;
         let [w, x, y, z] = self.numbers::<4>(&q_node)?;
-        let q = Quaternion::new(w, x, y, z);
-        let norm = q.norm();
-        if (norm - 1.0).abs() > UNIT_TOL {
-            return self.fail(
-                &q_node,
-                format!(
-                    "quaternion must be unit (norm within {UNIT_TOL:e} of 1), found norm {norm}"
-                ),
-            );
-        }
-        Ok(Isometry3::from_parts(
-            Translation3::new(tx, ty, tz),
-            UnitQuaternion::new_unchecked(q),
-        ))
+        let q = match unit_quaternion(Quaternion::new(w, x, y, z)) {
+            Ok(q) => q,
+            Err(message) => return self.fail(&q_node, message),
+        };
+        Ok(Isometry3::from_parts(Translation3::new(tx, ty, tz), q))
     }
 
     /// A relation end `{part, feature}`, with whether its part is fixed.
