@@ -367,11 +367,11 @@ impl PairErrors {
         sb: Option<&Spread>,
         kind: RelationKind,
     ) -> Normalised {
-        let sa2 = SLACK_ANGLE_RAD.powi(2);
-        let so = SLACK_OFFSET_MM.powi(2);
-        let mut ca = [[sa2, 0.0], [0.0, sa2]];
-        let mut co = [[so, 0.0], [0.0, so]];
-        let mut co_plane = so;
+        let angle_slack = SLACK_ANGLE_RAD.powi(2);
+        let offset_slack = SLACK_OFFSET_MM.powi(2);
+        let mut ca = [[angle_slack, 0.0], [0.0, angle_slack]];
+        let mut co = [[offset_slack, 0.0], [0.0, offset_slack]];
+        let mut co_plane = offset_slack;
         let add = |c: &mut [[f64; 2]; 2], v: &[f64; 3]| {
             c[0][0] += v[0];
             c[0][1] += v[1];
@@ -390,18 +390,18 @@ impl PairErrors {
             RelationKind::Coplanar => (
                 self.offset.powi(2) / co_plane,
                 co_plane,
-                usize::from(co_plane - so > FREE_OFFSET_VAR),
+                usize::from(co_plane - offset_slack > FREE_OFFSET_VAR),
             ),
             RelationKind::Colinear => {
                 let (q, det) = mahalanobis_2d(&self.offset_vec, &co);
-                (q, det.sqrt(), free_2d(&co, so, FREE_OFFSET_VAR))
+                (q, det.sqrt(), free_2d(&co, offset_slack, FREE_OFFSET_VAR))
             }
         };
         Normalised {
             angle2,
             offset2,
             offset_var,
-            free_dims: free_2d(&ca, sa2, FREE_ANGLE_VAR) + free_offset,
+            free_dims: free_2d(&ca, angle_slack, FREE_ANGLE_VAR) + free_offset,
         }
     }
 
