@@ -18,7 +18,6 @@ use crate::geometry::{Pose, RelationKind, Row};
 use crate::graph::errors::{pair_errors, Normalised, PairErrors, PartNoise, WorldFeatures};
 use crate::graph::{Candidate, Graph};
 use nalgebra::Matrix6;
-use std::collections::HashMap;
 
 /// A part's posterior information (observation and chosen relations, summed in candidate
 /// order up to candidate `last`) and the covariance it gives.
@@ -316,29 +315,47 @@ pub fn gains(
     pinned: &[bool],
     opts: &Options,
 ) -> Vec<Gain> {
-    let partners = posterior_information(p, graph, x, on, opts);
-    let mut total: Vec<Matrix6<f64>> = (0..p.n()).map(|i| information(p, i)).collect();
-    let mut by_group: HashMap<(usize, usize), Matrix6<f64>> = HashMap::new();
-    let mut own: HashMap<usize, (Matrix6<f64>, Matrix6<f64>)> = HashMap::new();
+    // Each chosen relation's rows, formed once: their Gram blocks give both the partners'
+    // information (the other part taken as exact) and, through it, what the relation
+    // lends each of its parts.
     let mut rows: Vec<Row> = Vec::new();
-    for (k, c) in graph.candidates.iter().enumerate() {
-        if !on[k] {
-            continue;
-        }
-        rows.clear();
-        p.relation_rows(c, x, &mut rows);
-        let gram = RowGram::of(&rows);
+    let grams: Vec<(usize, RowGram)> = (0..graph.candidates.len())
+        .filter(|&k| on[k])
+        .map(|k| {
+            rows.clear();
+            p.relation_rows(&graph.candidates[k], x, &mut rows);
+            (k, RowGram::of(&rows))
+        })
+        .collect();
+    let partners = posterior_information(p, graph, &grams, opts);
+    let mut total: Vec<Matrix6<f64>> = (0..p.n()).map(|i| information(p, i)).collect();
+    // What a group's unpinned chosen relations lend its parts a and b, by group; and what
+    // each one lends them alone, by candidate. Indices into `lent`.
+    let mut by_group: Vec<Option<usize>> = vec![None; graph.groups.len()];
+    let mut own: Vec<Option<usize>> = vec![None; graph.candidates.len()];
+    let mut lent: Vec<(Matrix6<f64>, Matrix6<f64>)> = Vec::new();
+    for (k, gram) in &grams {
+        let (k, c) = (*k, &graph.candidates[*k]);
         let ia = gram.information(true, &partners[c.b], opts.sigma_rel);
         let ib = gram.information(false, &partners[c.a], opts.sigma_rel);
-        let g = graph.group_of[k];
         total[c.a] += ia;
         total[c.b] += ib;
         if pinned[k] {
             continue;
         }
-        *by_group.entry((c.a, g)).or_insert_with(Matrix6::zeros) += ia;
-        *by_group.entry((c.b, g)).or_insert_with(Matrix6::zeros) += ib;
-        own.insert(k, (ia, ib));
+        let g = graph.group_of[k];
+        match by_group[g] {
+            Some(s) => {
+                lent[s].0 += ia;
+                lent[s].1 += ib;
+            }
+            None => {
+                by_group[g] = Some(lent.len());
+                lent.push((ia, ib));
+            }
+        }
+        own[k] = Some(lent.len());
+        lent.push((ia, ib));
     }
     let base: Vec<PartNoise> = (0..p.n())
         .map(|i| {
@@ -360,12 +377,6 @@ pub fn gains(
             cov: covariance(&(total[i] - info)),
         }
     };
-    let noise_without = |i: usize, g: usize| -> PartNoise {
-        match by_group.get(&(i, g)) {
-            Some(own) => without(i, own),
-            None => base[i],
-        }
-    };
     let world: Vec<WorldFeatures> = (0..p.n())
         .map(|i| WorldFeatures::new(p.type_of(i), &x[i]))
         .collect();
@@ -376,19 +387,22 @@ pub fn gains(
     };
     let mut out = vec![unjudged; graph.candidates.len()];
     for (gi, g) in graph.groups.iter().enumerate() {
-        let (na, nb) = (noise_without(g.a, gi), noise_without(g.b, gi));
-        let any_on = by_group.contains_key(&(g.a, gi)) || by_group.contains_key(&(g.b, gi));
+        let (na, nb) = match by_group[gi] {
+            Some(s) => (without(g.a, &lent[s].0), without(g.b, &lent[s].1)),
+            None => (base[g.a], base[g.b]),
+        };
+        let any_on = by_group[gi].is_some();
         for &k in &g.members {
             let c: &Candidate = &graph.candidates[k];
             let e = pair_errors(&world[c.a], &world[c.b], c.pair);
             // Which of its dimensions the pair's other chosen relations already hold: the
             // posterior without this relation alone.
-            let held = || match own.get(&k) {
-                Some((ia, ib)) => (without(c.a, ia), without(c.b, ib)),
+            let held = || match own[k] {
+                Some(s) => (without(c.a, &lent[s].0), without(c.b, &lent[s].1)),
                 None => (base[c.a], base[c.b]),
             };
             let held_ref: Option<&dyn Fn() -> (PartNoise, PartNoise)> =
-                (own.contains_key(&k) || any_on).then_some(&held);
+                (own[k].is_some() || any_on).then_some(&held);
             out[k] = gain_of(p, &e, &world[c.a], &na, &world[c.b], &nb, c, held_ref, opts);
         }
     }
@@ -443,26 +457,19 @@ pub(super) fn posterior_sum(
 
 /// Every part's pose information given the chosen relations (observation information
 /// plus each chosen relation's, the other part taken as exact), as the partner it is to
-/// its relations.
+/// its relations; `grams` holds each chosen relation's Gram blocks.
 fn posterior_information(
     p: &Problem,
     graph: &Graph,
-    x: &[Pose],
-    on: &[bool],
+    grams: &[(usize, RowGram)],
     opts: &Options,
 ) -> Vec<PartnerInfo> {
     let w = 1.0 / opts.sigma_rel.powi(2);
     let mut total: Vec<Matrix6<f64>> = (0..p.n()).map(|i| information(p, i)).collect();
-    let mut rows: Vec<Row> = Vec::new();
-    for (k, c) in graph.candidates.iter().enumerate() {
-        if on[k] {
-            rows.clear();
-            p.relation_rows(c, x, &mut rows);
-            for r in &rows {
-                total[c.a] += w * r.ja.transpose() * r.ja;
-                total[c.b] += w * r.jb.transpose() * r.jb;
-            }
-        }
+    for (k, gram) in grams {
+        let c = &graph.candidates[*k];
+        total[c.a] += w * gram.aa;
+        total[c.b] += w * gram.bb;
     }
     (0..p.n())
         .map(|i| PartnerInfo::of(p, i, &total[i]))
