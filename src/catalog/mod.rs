@@ -24,14 +24,21 @@ pub struct Catalog {
     /// Per type, its largest dimension, mm: the scale over which another part could be
     /// put on it (`infer::gain`); `spread_mm` is the largest of them.
     pub size_mm: Vec<f64>,
+    /// The natural logarithms of `spread_mm` and `size_mm`: `infer::gain` weighs every
+    /// judgement of a candidate by them.
+    pub ln_spread_mm: f64,
+    pub ln_size_mm: Vec<f64>,
 }
 
 impl Catalog {
     pub fn new(types: Vec<PartType>) -> Catalog {
         let axis_copies = types.iter().map(axis_copies).collect();
         let size_mm: Vec<f64> = types.iter().map(size_mm).collect();
+        let spread_mm = size_mm.iter().copied().fold(1.0, f64::max);
         Catalog {
-            spread_mm: size_mm.iter().copied().fold(1.0, f64::max),
+            spread_mm,
+            ln_spread_mm: spread_mm.ln(),
+            ln_size_mm: size_mm.iter().map(|s| s.ln()).collect(),
             size_mm,
             types,
             axis_copies,

@@ -173,11 +173,11 @@ pub(super) fn gain_from(
         let angle = 0.5 * (opts.tau_angle - a2);
         // −log of the offset's density were the relation on.
         let on_cost = dof * (0.5 * (std::f64::consts::TAU * vo).ln()) + 0.5 * o2;
-        let offset = dof * p.catalog.spread_mm.ln() - on_cost;
+        let offset = dof * p.catalog.ln_spread_mm - on_cost;
         // Whether it holds is judged against where the part could otherwise be on the
         // other: spread over the larger of the two, not over the scene.
-        let size = |i: usize| p.catalog.size_mm[p.scene.parts[i].type_index];
-        let near = dof * size(c.a).max(size(c.b)).ln() - on_cost;
+        let ln_size = |i: usize| p.catalog.ln_size_mm[p.scene.parts[i].type_index];
+        let near = dof * ln_size(c.a).max(ln_size(c.b)) - on_cost;
         let places = copies(p, c);
         let decision = if places > 1 {
             near - (places as f64).ln()
