@@ -64,15 +64,18 @@ pub(super) fn connected(
 /// A spanning set of constraints equivalent to `chosen`: per class, every member joined to
 /// the class's member on a fixed part when there is one, else to its first member.
 pub fn spanning(p: &Problem, chosen: &[Candidate]) -> Vec<Candidate> {
-    let mut ids: IndexMap<(usize, RelationKind, usize), usize> = IndexMap::default();
-    let mut nodes: Vec<(usize, RelationKind, usize)> = Vec::new();
+    // Sized for every relation's two features being new: part k's admission asks this
+    // after each relation it takes, and growing the table was most of the cost.
+    let mut ids: IndexMap<(usize, RelationKind, usize), usize> =
+        IndexMap::with_capacity_and_hasher(2 * chosen.len(), Default::default());
+    let mut nodes: Vec<(usize, RelationKind, usize)> = Vec::with_capacity(2 * chosen.len());
     let mut id = |key: (usize, RelationKind, usize), nodes: &mut Vec<_>| {
         *ids.entry(key).or_insert_with(|| {
             nodes.push(key);
             nodes.len() - 1
         })
     };
-    let mut edges = Vec::new();
+    let mut edges = Vec::with_capacity(chosen.len());
     for c in chosen {
         let a = id((c.a, c.pair.kind, c.pair.fa), &mut nodes);
         let b = id((c.b, c.pair.kind, c.pair.fb), &mut nodes);
@@ -82,22 +85,18 @@ pub fn spanning(p: &Problem, chosen: &[Candidate]) -> Vec<Candidate> {
     for &(a, b) in &edges {
         union(&mut parent, a, b);
     }
-    let mut classes: IndexMap<usize, Vec<usize>> = IndexMap::default();
-    for i in 0..nodes.len() {
-        let r = find(&mut parent, i);
-        classes.entry(r).or_default().push(i);
-    }
-    let mut roots: Vec<usize> = classes.keys().copied().collect();
-    roots.sort_unstable();
+    // Classes in the order of their roots, each one's members in node order.
+    let mut by_root: Vec<(usize, usize)> = (0..nodes.len())
+        .map(|i| (find(&mut parent, i), i))
+        .collect();
+    by_root.sort_unstable();
     let mut out = Vec::new();
-    for r in roots {
-        let members = &classes[&r];
-        let root = members
-            .iter()
-            .copied()
+    for class in by_root.chunk_by(|x, y| x.0 == y.0) {
+        let members = || class.iter().map(|&(_, m)| m);
+        let root = members()
             .find(|&m| p.var[nodes[m].0].is_none())
-            .unwrap_or(members[0]);
-        for &m in members {
+            .unwrap_or(class[0].1);
+        for m in members() {
             if m == root {
                 continue;
             }
@@ -108,7 +107,7 @@ pub fn spanning(p: &Problem, chosen: &[Candidate]) -> Vec<Candidate> {
             let partner = if nodes[m].0 != nodes[root].0 {
                 Some(root)
             } else {
-                members.iter().copied().find(|&o| nodes[o].0 != nodes[m].0)
+                members().find(|&o| nodes[o].0 != nodes[m].0)
             };
             let Some(q) = partner else { continue };
             let ((pm, kind, fm), (pq, _, fq)) = (nodes[m], nodes[q]);

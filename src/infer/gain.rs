@@ -319,21 +319,20 @@ pub fn gains(
     // information (the other part taken as exact) and, through it, what the relation
     // lends each of its parts.
     let mut rows: Vec<Row> = Vec::new();
-    let grams: Vec<(usize, RowGram)> = (0..graph.candidates.len())
-        .filter(|&k| on[k])
-        .map(|k| {
-            rows.clear();
-            p.relation_rows(&graph.candidates[k], x, &mut rows);
-            (k, RowGram::of(&rows))
-        })
-        .collect();
+    let n_on = on.iter().filter(|&&o| o).count();
+    let mut grams: Vec<(usize, RowGram)> = Vec::with_capacity(n_on);
+    for k in (0..graph.candidates.len()).filter(|&k| on[k]) {
+        rows.clear();
+        p.relation_rows(&graph.candidates[k], x, &mut rows);
+        grams.push((k, RowGram::of(&rows)));
+    }
     let partners = posterior_information(p, graph, &grams, opts);
     let mut total: Vec<Matrix6<f64>> = (0..p.n()).map(|i| information(p, i)).collect();
     // What a group's unpinned chosen relations lend its parts a and b, by group; and what
     // each one lends them alone, by candidate. Indices into `lent`.
     let mut by_group: Vec<Option<usize>> = vec![None; graph.groups.len()];
     let mut own: Vec<Option<usize>> = vec![None; graph.candidates.len()];
-    let mut lent: Vec<(Matrix6<f64>, Matrix6<f64>)> = Vec::new();
+    let mut lent: Vec<(Matrix6<f64>, Matrix6<f64>)> = Vec::with_capacity(2 * n_on);
     for (k, gram) in &grams {
         let (k, c) = (*k, &graph.candidates[*k]);
         let ia = gram.information(true, &partners[c.b], opts.sigma_rel);

@@ -82,10 +82,11 @@ struct Linearised {
 /// centimetres), and the rest are zero. An eigendecomposition did the same at four times
 /// the cost (most of the refinement's time outside the QP).
 fn compress(p: &Problem, x: &[Pose], cons: &[Candidate]) -> Linearised {
+    // At most four rows of two blocks of six per relation: reserved once, not grown.
     let mut out = Linearised {
-        rows: Vec::new(),
-        blocks: Vec::new(),
-        f: Vec::new(),
+        rows: Vec::with_capacity(4 * 12 * cons.len()),
+        blocks: Vec::with_capacity(4 * cons.len()),
+        f: Vec::with_capacity(4 * cons.len()),
     };
     let mut rows: Vec<Row> = Vec::new();
     for c in cons {
