@@ -139,6 +139,35 @@ pub struct Normalised {
     pub free_dims: usize,
 }
 
+/// A part's pose uncertainty with its rotation turned to world axes, [δt world (mm);
+/// δθ world (rad)], at the part's position: what `PairErrors::spread_in` judges by
+/// without turning each feature's lever into the part's frame. None for an exact part.
+#[derive(Debug, Clone, Copy)]
+pub struct WorldNoise {
+    cov: Matrix6<f64>,
+    origin: Point3<f64>,
+}
+
+impl WorldNoise {
+    pub fn new(pose: &Pose, n: &PartNoise) -> Option<Self> {
+        if exact(n) {
+            return None;
+        }
+        // T Σ Tᵀ with T = diag(I, R): δθ_world = R δθ_part.
+        let r = pose.rotation.to_rotation_matrix().into_inner();
+        let mut cov = n.cov;
+        let tr = n.cov.fixed_view::<3, 3>(0, 3) * r.transpose();
+        let rr = r * n.cov.fixed_view::<3, 3>(3, 3) * r.transpose();
+        cov.fixed_view_mut::<3, 3>(0, 3).copy_from(&tr);
+        cov.fixed_view_mut::<3, 3>(3, 0).copy_from(&tr.transpose());
+        cov.fixed_view_mut::<3, 3>(3, 3).copy_from(&rr);
+        Some(WorldNoise {
+            cov,
+            origin: Point3::from(pose.translation.vector),
+        })
+    }
+}
+
 /// One part's share of a pair's predicted covariance across the feature line
 /// (`PairErrors::spread`): the upper triangles of the angle's and, for axes, the offset's
 /// 2 × 2 covariance; for planes the offset's variance along the normal alone, in `offset[0]`.
@@ -329,35 +358,32 @@ impl PairErrors {
     /// part. A caller that judges one pair again and again while only one part's noise
     /// changes keeps the other's share.
     pub fn spread(&self, w: &WorldFeatures, n: &PartNoise, kind: RelationKind) -> Option<Spread> {
-        if exact(n) {
-            return None;
-        }
+        WorldNoise::new(&w.pose, n).map(|wn| self.spread_in(&wn, kind))
+    }
+
+    /// `spread` from the part's noise already turned to world axes: a caller that judges
+    /// many candidates of one part at one noise turns it once.
+    pub fn spread_in(&self, wn: &WorldNoise, kind: RelationKind) -> Spread {
         let (e1, e2) = across(&self.dir);
-        let pose = &w.pose;
-        let l = [
-            pose.rotation.inverse_transform_vector(&e1),
-            pose.rotation.inverse_transform_vector(&e2),
-        ];
-        let s = pose
-            .rotation
-            .inverse_transform_vector(&(self.mid - pose.translation.vector).coords);
+        let c = &wn.cov;
+        let rot = c.fixed_view::<3, 3>(3, 3);
+        let re = [rot * e1, rot * e2];
+        let angle = [e1.dot(&re[0]), e1.dot(&re[1]), e2.dot(&re[1])];
+        // How a feature at `mid` moves along d: d·δt + ((mid − t) × d)·δθ, δθ in world axes.
+        let lever = self.mid - wn.origin;
         let row = |d: &Vector3<f64>| {
-            let m = s.cross(&pose.rotation.inverse_transform_vector(d));
+            let m = lever.cross(d);
             RowVector6::new(d.x, d.y, d.z, m.x, m.y, m.z)
         };
-        // Each left product once: this runs for every candidate judged.
-        let r = n.cov.fixed_view::<3, 3>(3, 3);
-        let lr = [l[0].transpose() * r, l[1].transpose() * r];
-        let angle = [(0, 0), (0, 1), (1, 1)].map(|(i, j)| (lr[i] * l[j])[(0, 0)]);
         let offset = match kind {
-            RelationKind::Coplanar => [quad(&row(&self.dir), &n.cov), 0.0, 0.0],
+            RelationKind::Coplanar => [quad(&row(&self.dir), c), 0.0, 0.0],
             RelationKind::Colinear => {
                 let g = [row(&e1), row(&e2)];
-                let gc = [g[0] * n.cov, g[1] * n.cov];
+                let gc = [g[0] * c, g[1] * c];
                 [(0, 0), (0, 1), (1, 1)].map(|(i, j)| (gc[i] * g[j].transpose())[(0, 0)])
             }
         };
-        Some(Spread { angle, offset })
+        Spread { angle, offset }
     }
 
     /// `normalised` from the two parts' shares (`spread`), a's first.

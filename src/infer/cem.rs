@@ -13,7 +13,7 @@ use super::problem::Problem;
 use super::repair::repair;
 use super::Options;
 use crate::geometry::{Pose, Row};
-use crate::graph::errors::{pair_errors, PairErrors, PartNoise, Spread, WorldFeatures};
+use crate::graph::errors::{pair_errors, PairErrors, PartNoise, Spread, WorldFeatures, WorldNoise};
 use crate::graph::{Candidate, CompatCache, Graph};
 
 /// The state of CEM: candidates, current poses and classification, the relations the
@@ -241,6 +241,12 @@ pub(super) fn enter_part(
             factors[j] = PartnerInfo::of(p, j, &post.info);
         }
     }
+    let others_world: Vec<Option<WorldNoise>> = (0..n)
+        .map(|j| match &world[j] {
+            Some(wj) => WorldNoise::new(&wj.pose, &others[j]),
+            None => None,
+        })
+        .collect();
     let local = p.only_free(k);
     let mut taken: Vec<usize> = Vec::new();
     let mut info = information(p, k);
@@ -273,6 +279,7 @@ pub(super) fn enter_part(
         let nk = PartNoise {
             cov: covariance(&info),
         };
+        let nk_world = WorldNoise::new(&x[k], &nk);
         // The candidate with the most evidence, and its decision.
         let mut best: Option<(usize, f64, f64, PairErrors)> = None;
         let mut still_open = Vec::with_capacity(open.len());
@@ -289,10 +296,10 @@ pub(super) fn enter_part(
             let (e, sj) = e.unwrap_or_else(|| {
                 let (wa, wb) = if cand.a == k { (&wk, wj) } else { (wj, &wk) };
                 let e = pair_errors(wa, wb, cand.pair);
-                let sj = e.spread(wj, &others[j], kind);
+                let sj = others_world[j].as_ref().map(|wn| e.spread_in(wn, kind));
                 (e, sj)
             });
-            let sk = e.spread(&wk, &nk, kind);
+            let sk = nk_world.as_ref().map(|wn| e.spread_in(wn, kind));
             let n = if cand.a == k {
                 e.normalised_with(sk.as_ref(), sj.as_ref(), kind)
             } else {
