@@ -15,7 +15,9 @@
 use super::problem::Problem;
 use super::Options;
 use crate::geometry::{Pose, RelationKind, Row};
-use crate::graph::errors::{pair_errors, Normalised, PairErrors, PartNoise, WorldFeatures};
+use crate::graph::errors::{
+    pair_errors, Normalised, PairErrors, PartNoise, WorldFeatures, WorldNoise,
+};
 use crate::graph::{Candidate, Graph};
 use nalgebra::Matrix6;
 
@@ -280,8 +282,13 @@ impl RowGram {
         let Some(info_other) = other.0 else {
             return own / s2;
         };
-        match (info_other * s2 + other_gram).try_inverse() {
-            Some(mid) => (own - cross * mid * cross.transpose()) / s2,
+        let mid = info_other * s2 + other_gram;
+        // The partner's information is positive definite (its observation's is), so its
+        // Cholesky factor serves; LU only for what is not.
+        let through = super::spd::sandwich_inverse(&cross, &mid)
+            .or_else(|| mid.try_inverse().map(|m| cross * m * cross.transpose()));
+        match through {
+            Some(t) => (own - t) / s2,
             None => Matrix6::zeros(),
         }
     }
@@ -297,11 +304,13 @@ pub(super) fn relation_information(
     RowGram::of(rows).information(for_a, other, sigma_rel)
 }
 
-/// The covariance of a pose information matrix (zeros if singular), in one place. By LU:
-/// a Cholesky inverse took fewer instructions but more time (nalgebra's triangular solves
-/// divide at every entry), 8 % of a 100-part solve and 15 % of an incremental add.
+/// The covariance of a pose information matrix (zeros if singular), in one place. By a
+/// Cholesky factor (`spd`), LU where the matrix is not positive definite: nalgebra's own
+/// Cholesky inverse took more time than LU (its triangular solves divide at every entry).
 pub(super) fn covariance(info: &Matrix6<f64>) -> Matrix6<f64> {
-    info.try_inverse().unwrap_or_else(Matrix6::zeros)
+    super::spd::inverse(info)
+        .or_else(|| info.try_inverse())
+        .unwrap_or_else(Matrix6::zeros)
 }
 
 /// Gains of every candidate at poses x given the chosen set `on`. A pinned relation
@@ -391,18 +400,28 @@ pub fn gains(
             None => (base[g.a], base[g.b]),
         };
         let any_on = by_group[gi].is_some();
+        // The group's noise turned to world axes once for all its members.
+        let (wna, wnb) = (WorldNoise::new(&x[g.a], &na), WorldNoise::new(&x[g.b], &nb));
         for &k in &g.members {
             let c: &Candidate = &graph.candidates[k];
             let e = pair_errors(&world[c.a], &world[c.b], c.pair);
+            let kind = c.kind();
+            let share = |w: &Option<WorldNoise>| w.as_ref().map(|w| e.spread_in(w, kind));
+            let n = e.normalised_with(share(&wna).as_ref(), share(&wnb).as_ref(), kind);
             // Which of its dimensions the pair's other chosen relations already hold: the
             // posterior without this relation alone.
             let held = || match own[k] {
                 Some(s) => (without(c.a, &lent[s].0), without(c.b, &lent[s].1)),
                 None => (base[c.a], base[c.b]),
             };
-            let held_ref: Option<&dyn Fn() -> (PartNoise, PartNoise)> =
-                (own[k].is_some() || any_on).then_some(&held);
-            out[k] = gain_of(p, &e, &world[c.a], &na, &world[c.b], &nb, c, held_ref, opts);
+            let held_dims = || {
+                let (ha, hb) = held();
+                e.normalised(&world[c.a], &ha, &world[c.b], &hb, kind)
+                    .free_dims
+            };
+            let held_ref: Option<&dyn Fn() -> usize> =
+                (own[k].is_some() || any_on).then_some(&held_dims);
+            out[k] = gain_from(p, &n, held_ref, c, opts);
         }
     }
     out

@@ -19,6 +19,7 @@ mod repair;
 mod revise;
 mod solids;
 mod sparse;
+mod spd;
 
 pub use incremental::Incremental;
 
