@@ -253,10 +253,21 @@ impl RowGram {
     pub(super) fn of(rows: &[Row]) -> Self {
         let (mut aa, mut ab, mut bb) = (Matrix6::zeros(), Matrix6::zeros(), Matrix6::zeros());
         for r in rows {
-            let (ja, jb) = (r.ja.transpose(), r.jb.transpose());
-            aa += ja * r.ja;
-            ab += ja * r.jb;
-            bb += jb * r.jb;
+            ab += r.ja.transpose() * r.jb;
+            // aa and bb are symmetric: their upper triangles, mirrored below, are the same
+            // products in fewer multiplications.
+            for i in 0..6 {
+                for j in i..6 {
+                    aa[(i, j)] += r.ja[i] * r.ja[j];
+                    bb[(i, j)] += r.jb[i] * r.jb[j];
+                }
+            }
+        }
+        for i in 0..6 {
+            for j in 0..i {
+                aa[(i, j)] = aa[(j, i)];
+                bb[(i, j)] = bb[(j, i)];
+            }
         }
         RowGram { aa, ab, bb }
     }
