@@ -24,7 +24,7 @@ mod systemd;
 use std::io::{BufRead, BufReader, Write};
 use std::os::unix::net::UnixStream;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::process::{Child, Command};
 use std::time::{Duration, Instant};
 
 use serde_json::{json, Value};
@@ -34,7 +34,7 @@ use teachcell::eval::tasks::paper_tasks;
 use teachcell::plan::PoseRecord;
 
 mod common;
-use common::{free_port, Scratch};
+use common::{daemon_command, free_port, Scratch};
 
 const BIN: &str = env!("CARGO_BIN_EXE_teachcell");
 
@@ -68,17 +68,8 @@ struct Daemon {
 
 impl Daemon {
     fn start(dir: &Path, env: &[(&str, String)]) -> Daemon {
-        let mut cmd = Command::new(BIN);
-        cmd.arg("run")
-            .arg("--config")
-            .arg(dir.join("cell.toml"))
-            .env("TEACHCELL_TEST_HOOKS", "1")
-            .env_remove("STATE_DIRECTORY")
-            .env_remove("RUNTIME_DIRECTORY")
-            .env_remove("NOTIFY_SOCKET")
-            .env_remove("WATCHDOG_USEC")
-            .stdin(Stdio::null())
-            .stdout(Stdio::null())
+        let mut cmd = daemon_command(dir);
+        cmd.env("TEACHCELL_TEST_HOOKS", "1")
             .stderr(std::fs::File::create(dir.join("daemon.log")).unwrap());
         for (k, v) in env {
             cmd.env(k, v);

@@ -8,7 +8,7 @@ use std::path::Path;
 use std::process::{Child, Command, Stdio};
 
 use super::cdp::{base64_decode, Browser, Cdp};
-use super::common::free_port;
+use super::common::{daemon_command, free_port};
 use super::{chromium, wait_for, WAIT};
 
 const BIN: &str = env!("CARGO_BIN_EXE_teachcell");
@@ -157,20 +157,7 @@ fn the_daemons_live_view_in_chromium_follows_camera_plan_and_controller() {
             .spawn()
             .unwrap(),
     );
-    let daemon = Proc(
-        Command::new(BIN)
-            .args(["run", "--config"])
-            .arg(dir.join("cell.toml"))
-            .env_remove("STATE_DIRECTORY")
-            .env_remove("RUNTIME_DIRECTORY")
-            .env_remove("NOTIFY_SOCKET")
-            .env_remove("WATCHDOG_USEC")
-            .stdin(Stdio::null())
-            .stdout(Stdio::null())
-            .stderr(log("daemon"))
-            .spawn()
-            .unwrap(),
-    );
+    let daemon = Proc(daemon_command(&dir).stderr(log("daemon")).spawn().unwrap());
     let sock = dir.join("state/ctl.sock");
     wait_for("the daemon's control socket", || {
         std::os::unix::net::UnixStream::connect(&sock).ok()

@@ -1,4 +1,5 @@
-//! What several integration tests share: a scratch directory per test, a free port.
+//! What several integration tests share: a scratch directory per test, a free port, the
+//! daemon's command line.
 //! Each test binary compiles its own copy and uses some of it.
 #![allow(dead_code)]
 
@@ -42,4 +43,20 @@ pub fn free_port() -> u16 {
         .local_addr()
         .unwrap()
         .port()
+}
+
+/// `teachcell run --config <dir>/cell.toml` as the tests start it: outside systemd (the
+/// variables systemd sets, which the test's own environment may carry, removed), with no
+/// stdin or stdout. The caller adds where stderr goes and anything of its own.
+pub fn daemon_command(dir: &Path) -> std::process::Command {
+    let mut cmd = std::process::Command::new(env!("CARGO_BIN_EXE_teachcell"));
+    cmd.args(["run", "--config"])
+        .arg(dir.join("cell.toml"))
+        .env_remove("STATE_DIRECTORY")
+        .env_remove("RUNTIME_DIRECTORY")
+        .env_remove("NOTIFY_SOCKET")
+        .env_remove("WATCHDOG_USEC")
+        .stdin(std::process::Stdio::null())
+        .stdout(std::process::Stdio::null());
+    cmd
 }

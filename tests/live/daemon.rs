@@ -5,7 +5,7 @@ use std::time::Duration;
 
 use teachcell::eval::{noise::observe, tasks::paper_tasks};
 
-use super::common::free_port;
+use super::common::{daemon_command, free_port};
 use super::{catalog, WAIT};
 
 /// The daemon with its live view on, no camera, its controller at `controller_port`.
@@ -29,15 +29,7 @@ struct Daemon(std::process::Child);
 
 impl Daemon {
     fn start(dir: &Path) -> Daemon {
-        let child = std::process::Command::new(env!("CARGO_BIN_EXE_teachcell"))
-            .args(["run", "--config"])
-            .arg(dir.join("cell.toml"))
-            .env_remove("STATE_DIRECTORY")
-            .env_remove("RUNTIME_DIRECTORY")
-            .env_remove("NOTIFY_SOCKET")
-            .env_remove("WATCHDOG_USEC")
-            .stdin(std::process::Stdio::null())
-            .stdout(std::process::Stdio::null())
+        let child = daemon_command(dir)
             .stderr(std::fs::File::create(dir.join("daemon.log")).unwrap())
             .spawn()
             .unwrap();
