@@ -229,8 +229,6 @@ pub(super) fn enter_part(
     let mut others: Vec<PartNoise> = vec![PartNoise::fixed(); n];
     let mut world: Vec<Option<WorldFeatures>> = vec![None; n];
     let mut factors: Vec<PartnerInfo> = vec![PartnerInfo(None); n];
-    // The partner's noise turned to world axes, for its share of each candidate's spread.
-    let mut others_world: Vec<Option<WorldNoise>> = vec![None; n];
     let mut rows: Vec<Row> = Vec::new();
     for &c in &mine {
         let cand = &graph.candidates[c];
@@ -240,10 +238,15 @@ pub(super) fn enter_part(
             let post =
                 noise[j].get_or_insert_with(|| posterior_sum(p, graph, x, on, opts, j, &mut rows));
             others[j] = post.noise;
-            others_world[j] = WorldNoise::new(&x[j], &post.noise);
             factors[j] = PartnerInfo::of(p, j, &post.info);
         }
     }
+    let others_world: Vec<Option<WorldNoise>> = (0..n)
+        .map(|j| match &world[j] {
+            Some(wj) => WorldNoise::new(&wj.pose, &others[j]),
+            None => None,
+        })
+        .collect();
     let local = p.only_free(k);
     let mut taken: Vec<usize> = Vec::new();
     let mut info = information(p, k);
