@@ -3,6 +3,7 @@
 //! until the classification stops changing. What each candidate is worth to the
 //! classification is `gain`'s.
 
+use super::classes::PartClasses;
 use super::classify::{classify, Prior};
 use super::gain::{
     covariance, gain_from, gains, information, observation_noise, posterior_sum,
@@ -250,9 +251,10 @@ pub(super) fn enter_part(
     let local = p.only_free(k);
     let mut taken: Vec<usize> = Vec::new();
     let mut info = information(p, k);
-    // The constraints the last refit of part k had: a relation that leaves them as they
-    // were (one implied by those taken) is added without refitting.
-    let mut fitted: Vec<Candidate> = Vec::new();
+    // The feature classes of the relations taken: a relation that leaves the constraints
+    // of the last refit as they were (one implied by those taken) is added without
+    // refitting.
+    let mut fitted = PartClasses::new(k);
     if let Some(c) = forced {
         // A relation the part is known to take (see `revise`): fitted first, the rest
         // judged against the pose it gives.
@@ -261,7 +263,7 @@ pub(super) fn enter_part(
         let rels = [graph.candidates[c]];
         let mut xs = x.to_vec();
         m_step(&local, &mut xs, &rels, opts.sigma_rel, 30);
-        fitted = super::classes::spanning(&local, &rels);
+        fitted.add(&rels[0]);
         x[k] = xs[k];
         let other = if rels[0].a == k { rels[0].b } else { rels[0].a };
         rows.clear();
@@ -274,6 +276,10 @@ pub(super) fn enter_part(
     // The partner's share of each one's spread is kept with its errors: only part k's
     // noise changes from one judgement to the next.
     let mut open: Vec<(usize, Option<Judged>)> = mine.iter().map(|&c| (c, None)).collect();
+    // Every candidate still open has been checked against `taken[..checked]`: one taken
+    // or contradicting a taken one leaves the list, so each pass checks only against
+    // those taken since.
+    let mut checked = 0;
     loop {
         let wk = WorldFeatures::new(p.type_of(k), &x[k]);
         let nk = PartNoise {
@@ -283,9 +289,11 @@ pub(super) fn enter_part(
         // The candidate with the most evidence, and its decision.
         let mut best: Option<(usize, f64, f64, PairErrors)> = None;
         let mut still_open = Vec::with_capacity(open.len());
+        let new_taken = &taken[checked..];
         for (c, e) in open.drain(..) {
-            if taken.contains(&c)
-                || (prior != Prior::Independent && taken.iter().any(|&t| graph.contradicts(c, t)))
+            if new_taken.contains(&c)
+                || (prior != Prior::Independent
+                    && new_taken.iter().any(|&t| graph.contradicts(c, t)))
             {
                 continue;
             }
@@ -316,6 +324,7 @@ pub(super) fn enter_part(
             }
         }
         open = still_open;
+        checked = taken.len();
         let Some((c, _, gain, best_errors)) = best else {
             break;
         };
@@ -327,8 +336,19 @@ pub(super) fn enter_part(
         taken.push(c);
         on[c] = true;
         let rels: Vec<Candidate> = taken.iter().map(|&t| graph.candidates[t]).collect();
-        let cons = super::classes::spanning(&local, &rels);
-        if cons == fitted {
+        let unchanged = fitted.leaves_constraints(&graph.candidates[c]);
+        debug_assert_eq!(
+            unchanged,
+            super::classes::spanning(&local, &rels)
+                == super::classes::spanning(&local, &rels[..rels.len() - 1]),
+            "part {k} taking {:?}: {:?} / {:?} / {:?}",
+            graph.candidates[c],
+            rels,
+            super::classes::spanning(&local, &rels),
+            super::classes::spanning(&local, &rels[..rels.len() - 1]),
+        );
+        if unchanged {
+            fitted.add(&graph.candidates[c]);
             // The pose stays where the same constraints put it, so only the new relation's
             // information is new.
             let r = &graph.candidates[c];
@@ -354,7 +374,7 @@ pub(super) fn enter_part(
             open.retain(|&(d, _)| d != c);
             continue;
         }
-        fitted = cons;
+        fitted.add(r);
         x[k] = xs[k];
         // Part k moved: every candidate's errors are worked out again.
         for (_, e) in &mut open {

@@ -129,6 +129,79 @@ pub fn spanning(p: &Problem, chosen: &[Candidate]) -> Vec<Candidate> {
     out
 }
 
+/// The feature classes of the relations one part has taken, the other parts held
+/// (`Problem::only_free`): what tells part k's admission whether a relation it takes
+/// changes the constraints of its refit, without forming `spanning` again after each one.
+///
+/// Every relation touches part k and every other part is fixed, so each class holds a
+/// feature of a fixed part; `spanning` joins each feature of the class to the first of
+/// those (its root), except the root's own part's: a fixed part's features are left
+/// unconstrained, and another feature of the root's part is joined to one of part k. So
+/// a relation leaves the constraints as they were when its feature on k is in a class
+/// already, and its other feature is in the same class, or is new and not on the root's
+/// part.
+#[derive(Debug, Clone)]
+pub(super) struct PartClasses {
+    k: usize,
+    /// Features in the order `spanning` meets them: each relation's a, then its b.
+    nodes: Vec<(usize, RelationKind, usize)>,
+    parent: Vec<usize>,
+    /// For each class (by its `find` root), its first feature not on part k.
+    root: Vec<Option<usize>>,
+}
+
+impl PartClasses {
+    pub(super) fn new(k: usize) -> Self {
+        PartClasses {
+            k,
+            nodes: Vec::new(),
+            parent: Vec::new(),
+            root: Vec::new(),
+        }
+    }
+
+    fn node(&self, key: (usize, RelationKind, usize)) -> Option<usize> {
+        self.nodes.iter().position(|&n| n == key)
+    }
+
+    /// Whether taking `c` leaves `spanning` of the relations taken so far as it is.
+    pub(super) fn leaves_constraints(&mut self, c: &Candidate) -> bool {
+        let (a, b) = ((c.a, c.pair.kind, c.pair.fa), (c.b, c.pair.kind, c.pair.fb));
+        let (on_k, other) = if c.a == self.k { (a, b) } else { (b, a) };
+        let Some(i) = self.node(on_k) else {
+            return false;
+        };
+        let ri = find(&mut self.parent, i);
+        match self.node(other) {
+            Some(j) => ri == find(&mut self.parent, j),
+            None => self.root[ri].is_some_and(|r| self.nodes[r].0 != other.0),
+        }
+    }
+
+    pub(super) fn add(&mut self, c: &Candidate) {
+        let ends = [(c.a, c.pair.kind, c.pair.fa), (c.b, c.pair.kind, c.pair.fb)];
+        let [i, j] = ends.map(|key| {
+            self.node(key).unwrap_or_else(|| {
+                let id = self.nodes.len();
+                self.nodes.push(key);
+                self.parent.push(id);
+                self.root.push((key.0 != self.k).then_some(id));
+                id
+            })
+        });
+        let (ri, rj) = (find(&mut self.parent, i), find(&mut self.parent, j));
+        if ri != rj {
+            // `union`'s rule: the class keeps the smaller root.
+            let (keep, gone) = (ri.min(rj), ri.max(rj));
+            self.parent[gone] = keep;
+            self.root[keep] = match (self.root[keep], self.root[gone]) {
+                (Some(x), Some(y)) => Some(x.min(y)),
+                (x, y) => x.or(y),
+            };
+        }
+    }
+}
+
 /// Every same-kind feature pair on two parts (not both fixed) whose two-way residual at `x`
 /// is at most `EXACT_MM`.
 pub fn exact_relations(p: &Problem, x: &[Pose]) -> Vec<Candidate> {
@@ -173,27 +246,79 @@ mod tests {
     use crate::scene::{Scene, ScenePart};
     use nalgebra::Isometry3;
 
-    #[test]
-    fn spanning_constrains_every_member_of_a_class() {
+    /// The kit's catalogue and a scene of its parts (id, type, fixed), all at the origin.
+    fn kit_scene(parts: &[(&str, &str, bool)]) -> (crate::catalog::Catalog, Scene) {
         let cat =
             parse_catalog(include_str!("../../config/parts.toml"), "config/parts.toml").unwrap();
-        let part = |id: &str, t: &str, fixed: bool| ScenePart {
-            id: id.into(),
-            type_name: t.into(),
-            type_index: cat.type_index(t).unwrap(),
-            fixed,
-            world_from_part: Isometry3::identity(),
-            sigma_t: 2.0,
-            sigma_r_deg: 2.0,
-            truth: None,
-        };
-        let scene = Scene {
-            parts: vec![
-                part("plate", "baseplate", true),
-                part("a", "cube", false),
-                part("b", "stick3", false),
-            ],
-        };
+        let parts = parts
+            .iter()
+            .map(|&(id, t, fixed)| ScenePart {
+                id: id.into(),
+                type_name: t.into(),
+                type_index: cat.type_index(t).unwrap(),
+                fixed,
+                world_from_part: Isometry3::identity(),
+                sigma_t: 2.0,
+                sigma_r_deg: 2.0,
+                truth: None,
+            })
+            .collect();
+        (cat, Scene { parts })
+    }
+
+    proptest::proptest! {
+        /// `PartClasses` says a relation changes part k's constraints exactly when
+        /// `spanning` of the relations so far changes, over random relations of part k
+        /// with the plate, a cube and two sticks, faces of one partner in one class with
+        /// k's face included.
+        #[test]
+        fn part_classes_agree_with_spanning(
+            picks in proptest::collection::vec((0usize..4, proptest::bool::ANY, 0usize..64, 0usize..64), 1..24)
+        ) {
+            let (cat, scene) = kit_scene(&[
+                ("plate", "baseplate", true),
+                ("a", "stick3", false),
+                ("k", "cube", false),
+                ("b", "stick5", false),
+                ("c", "cube", false),
+            ]);
+            let k = 2;
+            let p = Problem::new(&cat, &scene).only_free(k);
+            let count = |i: usize, kind| {
+                let t = &cat.types[scene.parts[i].type_index];
+                match kind {
+                    RelationKind::Coplanar => t.planes.len(),
+                    RelationKind::Colinear => t.axes.len(),
+                }
+            };
+            let mut classes = PartClasses::new(k);
+            let mut taken: Vec<Candidate> = Vec::new();
+            for (other, plane, fk, fo) in picks {
+                let j = [0, 1, 3, 4][other];
+                let kind = if plane { RelationKind::Coplanar } else { RelationKind::Colinear };
+                // Few features, so that relations meet in classes often.
+                let (fk, fo) = (fk % count(k, kind).min(3), fo % count(j, kind).min(3));
+                let c = if j < k {
+                    Candidate { a: j, b: k, pair: FeaturePair { kind, fa: fo, fb: fk } }
+                } else {
+                    Candidate { a: k, b: j, pair: FeaturePair { kind, fa: fk, fb: fo } }
+                };
+                let before = spanning(&p, &taken);
+                taken.push(c);
+                let unchanged = spanning(&p, &taken) == before;
+                proptest::prop_assert_eq!(classes.leaves_constraints(&c), unchanged, "{:?}", taken);
+                classes.add(&c);
+            }
+        }
+    }
+
+    #[test]
+    fn spanning_constrains_every_member_of_a_class() {
+        let (cat, scene) = kit_scene(&[
+            ("plate", "baseplate", true),
+            ("a", "cube", false),
+            ("b", "stick3", false),
+        ]);
         let p = Problem::new(&cat, &scene);
         let plane = |t: &str, n: &str| {
             cat.types[cat.type_index(t).unwrap()]
