@@ -225,8 +225,18 @@ pub fn pair_abs_cos(wa: &WorldFeatures, wb: &WorldFeatures, pair: FeaturePair) -
 }
 
 pub fn pair_errors(wa: &WorldFeatures, wb: &WorldFeatures, pair: FeaturePair) -> PairErrors {
+    pair_errors_at(wa, wb, pair, pair_angle(wa, wb, pair))
+}
+
+/// `pair_errors` for a pair whose `pair_angle` is known: the graph's gate has taken it
+/// already, and an arccosine costs as much as the rest of the errors.
+pub fn pair_errors_at(
+    wa: &WorldFeatures,
+    wb: &WorldFeatures,
+    pair: FeaturePair,
+    angle: f64,
+) -> PairErrors {
     let (fa, fb) = (wa.get(pair.kind, pair.fa), wb.get(pair.kind, pair.fb));
-    let angle = pair_angle(wa, wb, pair);
     let offset = match pair.kind {
         RelationKind::Coplanar => {
             0.5 * (fb.dir.dot(&(fa.centroid - fb.point)).abs()
@@ -270,12 +280,19 @@ pub fn pair_errors(wa: &WorldFeatures, wb: &WorldFeatures, pair: FeaturePair) ->
 
 /// g Σ gᵀ for a row g and a symmetric Σ, by hand: this runs for every candidate judged.
 fn quad(g: &RowVector6<f64>, cov: &Matrix6<f64>) -> f64 {
-    let c = cov.as_slice();
+    bilinear(g, cov, g)
+}
+
+/// g Σ hᵀ for rows g, h and a symmetric Σ, by hand (nalgebra's row-times-matrix copies
+/// its operands here).
+fn bilinear(g: &RowVector6<f64>, cov: &Matrix6<f64>, h: &RowVector6<f64>) -> f64 {
+    // A fixed-size array, so that every index is seen in bounds and the loops unroll.
+    let c: &[f64; 36] = cov.as_slice().try_into().expect("6 × 6");
     let mut s = 0.0;
     for i in 0..6 {
         let mut t = 0.0;
         for j in 0..6 {
-            t += c[6 * j + i] * g[j];
+            t += c[6 * j + i] * h[j];
         }
         s += g[i] * t;
     }
@@ -379,8 +396,7 @@ impl PairErrors {
             RelationKind::Coplanar => [quad(&row(&self.dir), c), 0.0, 0.0],
             RelationKind::Colinear => {
                 let g = [row(&e1), row(&e2)];
-                let gc = [g[0] * c, g[1] * c];
-                [(0, 0), (0, 1), (1, 1)].map(|(i, j)| (gc[i] * g[j].transpose())[(0, 0)])
+                [(0, 0), (0, 1), (1, 1)].map(|(i, j)| bilinear(&g[i], c, &g[j]))
             }
         };
         Spread { angle, offset }

@@ -151,12 +151,14 @@ impl Graph {
             for fa in 0..wa.count(kind) {
                 for (fb, &bound) in bounds.iter().enumerate() {
                     let pair = FeaturePair { kind, fa, fb };
-                    if errors::pair_abs_cos(wa, wb, pair) < cos_bounds[fb]
-                        || errors::pair_angle(wa, wb, pair) > bound
-                    {
+                    if errors::pair_abs_cos(wa, wb, pair) < cos_bounds[fb] {
                         continue;
                     }
-                    let e = errors::pair_errors(wa, wb, pair);
+                    let angle = errors::pair_angle(wa, wb, pair);
+                    if angle > bound {
+                        continue;
+                    }
+                    let e = errors::pair_errors_at(wa, wb, pair, angle);
                     if e.within_offset_gate(wa, na, wb, nb, kind, ctx.gate_k) {
                         self.candidates.push(Candidate { a, b, pair });
                     }

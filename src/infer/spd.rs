@@ -9,43 +9,59 @@ use nalgebra::Matrix6;
 /// The inverse of the lower Cholesky factor L of a symmetric positive definite `m`
 /// (m = L Lᵀ), lower triangular; None when a pivot is not positive.
 pub(super) fn inverse_factor(m: &Matrix6<f64>) -> Option<Matrix6<f64>> {
-    // Plain arrays, rows of L: fixed bounds the compiler sees through.
+    // Plain arrays, rows of L, and loops of fixed length whose triangular bounds are
+    // conditions inside: the compiler unrolls them all and the conditions fold away.
     let mut l = [[0.0f64; 6]; 6];
     let mut inv_diag = [0.0f64; 6];
     for j in 0..6 {
-        let lj = l[j];
-        let d = m[(j, j)] - dot(&lj[..j], &lj[..j]);
+        let d = m[(j, j)] - dot_below(&l[j], &l[j], j);
         // Not positive, or not finite: the matrix is not one this factor holds.
         if !d.is_finite() || d <= 0.0 {
             return None;
         }
         inv_diag[j] = 1.0 / d.sqrt();
-        for i in j + 1..6 {
-            let v = m[(i, j)] - dot(&l[i][..j], &lj[..j]);
-            l[i][j] = v * inv_diag[j];
+        for i in 0..6 {
+            if i > j {
+                let v = m[(i, j)] - dot_below(&l[i], &l[j], j);
+                l[i][j] = v * inv_diag[j];
+            }
         }
     }
     // Forward substitution for L X = I, row by row: X's row i from rows 0..i.
     let mut x = [[0.0f64; 6]; 6];
     for i in 0..6 {
         let mut row = [0.0f64; 6];
-        for k in 0..i {
-            let lik = l[i][k];
-            for (r, xk) in row.iter_mut().zip(&x[k]).take(i) {
-                *r -= lik * xk;
+        for k in 0..6 {
+            if k < i {
+                let lik = l[i][k];
+                for c in 0..6 {
+                    if c < i {
+                        row[c] -= lik * x[k][c];
+                    }
+                }
             }
         }
         row[i] = 1.0;
-        for r in row.iter_mut().take(i + 1) {
-            *r *= inv_diag[i];
+        for (c, r) in row.iter_mut().enumerate() {
+            if c <= i {
+                *r *= inv_diag[i];
+            }
         }
         x[i] = row;
     }
     Some(Matrix6::from_fn(|i, j| x[i][j]))
 }
 
-fn dot(a: &[f64], b: &[f64]) -> f64 {
-    a.iter().zip(b).map(|(x, y)| x * y).sum()
+/// Σ_{k<n} a_k b_k, summed from −0 in order as `Iterator::sum` does.
+#[inline(always)]
+fn dot_below(a: &[f64; 6], b: &[f64; 6], n: usize) -> f64 {
+    let mut s = -0.0;
+    for k in 0..6 {
+        if k < n {
+            s += a[k] * b[k];
+        }
+    }
+    s
 }
 
 /// m⁻¹ for a symmetric positive definite m, as L⁻ᵀ L⁻¹; None when it is not one.
