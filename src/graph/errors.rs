@@ -318,17 +318,15 @@ fn exact(noise: &PartNoise) -> bool {
     (0..6).all(|i| noise.cov[(i, i)] == 0.0)
 }
 
-/// Variance of the angle to a feature line of direction `dir` contributed by one part's
-/// pose uncertainty.
-fn angle_variance(pose: &Pose, noise: &PartNoise, dir: &Vector3<f64>) -> f64 {
+/// Variance of the angle to a feature line across directions `e1` and `e2` (orthonormal,
+/// `across` its direction) contributed by one part's pose uncertainty.
+fn angle_variance(pose: &Pose, noise: &PartNoise, e1: &Vector3<f64>, e2: &Vector3<f64>) -> f64 {
     if exact(noise) {
         return 0.0;
     }
     let cov = &noise.cov;
-    let e1 = crate::graph::any_perpendicular(dir);
-    let e2 = dir.cross(&e1);
     let rot = |d: &Vector3<f64>| quad_rot(&pose.rotation.inverse_transform_vector(d), cov);
-    0.5 * (rot(&e1) + rot(&e2))
+    0.5 * (rot(e1) + rot(e2))
 }
 
 /// Variance of the offset contributed by one part's pose uncertainty.
@@ -478,25 +476,44 @@ impl PairErrors {
     }
 }
 
+/// What the angle gate needs of one feature of part b, worked out once per part rather than
+/// once for each part a it is judged against: the directions across its line, and part
+/// b's own share of the angle's variance.
+#[derive(Debug, Clone, Copy)]
+pub struct GateFeature {
+    e1: Vector3<f64>,
+    e2: Vector3<f64>,
+    own: f64,
+}
+
+impl GateFeature {
+    pub fn new(w: &WorldFeatures, n: &PartNoise, kind: RelationKind, f: usize) -> Self {
+        let (e1, e2) = across(&w.get(kind, f).dir);
+        GateFeature {
+            e1,
+            e2,
+            own: angle_variance(&w.pose, n, &e1, &e2),
+        }
+    }
+
+    /// The features of one part, planes then axes.
+    pub fn of_part(w: &WorldFeatures, n: &PartNoise) -> [Vec<GateFeature>; 2] {
+        [RelationKind::Coplanar, RelationKind::Colinear].map(|kind| {
+            (0..w.count(kind))
+                .map(|f| Self::new(w, n, kind, f))
+                .collect()
+        })
+    }
+}
+
 /// The largest angle (rad) the gate lets through between any feature of part a and
-/// feature `fb` of part b: k of its predicted deviation. The angle is judged first and
-/// apart, before the pair's other errors are worked out: most feature pairs of a scene
-/// are not even parallel. Against the mean of the directions' variances: at the
-/// observations, where the gate is applied, a part's uncertainty is alike in every
+/// feature `fb` of part b (`GateFeature`): k of its predicted deviation. The angle is
+/// judged first and apart, before the pair's other errors are worked out: most feature
+/// pairs of a scene are not even parallel. Against the mean of the directions' variances:
+/// at the observations, where the gate is applied, a part's uncertainty is alike in every
 /// direction.
-pub fn angle_gate(
-    wa: &WorldFeatures,
-    na: &PartNoise,
-    wb: &WorldFeatures,
-    nb: &PartNoise,
-    kind: RelationKind,
-    fb: usize,
-    k: f64,
-) -> f64 {
-    let dir = wb.get(kind, fb).dir;
-    let va = angle_variance(&wa.pose, na, &dir)
-        + angle_variance(&wb.pose, nb, &dir)
-        + SLACK_ANGLE_RAD.powi(2);
+pub fn angle_gate(wa: &WorldFeatures, na: &PartNoise, fb: &GateFeature, k: f64) -> f64 {
+    let va = angle_variance(&wa.pose, na, &fb.e1, &fb.e2) + fb.own + SLACK_ANGLE_RAD.powi(2);
     k * va.sqrt()
 }
 

@@ -16,7 +16,7 @@ pub use compat::CompatCache;
 use crate::catalog::Catalog;
 use crate::geometry::{FeaturePair, Pose, RelationKind};
 use crate::scene::Scene;
-use errors::{PartNoise, WorldFeatures};
+use errors::{GateFeature, PartNoise, WorldFeatures};
 
 /// A candidate relation between feature `pair.fa` of part `a` and `pair.fb` of part `b`
 /// (part indices into the scene, a < b).
@@ -103,10 +103,13 @@ pub fn build(
     };
     let n = scene.parts.len();
     let world: Vec<WorldFeatures> = (0..n).map(|i| world_of(&ctx, i)).collect();
+    let gates: Vec<[Vec<GateFeature>; 2]> = (0..n)
+        .map(|i| GateFeature::of_part(&world[i], &noise[i]))
+        .collect();
     let mut g = Graph::default();
     for a in 0..n {
-        for b in a + 1..n {
-            g.add_pair(&ctx, &world, a, b, cache);
+        for (b, gates_b) in gates.iter().enumerate().skip(a + 1) {
+            g.add_pair(&ctx, &world, gates_b, a, b, cache);
         }
     }
     g
@@ -124,8 +127,9 @@ impl Graph {
     /// part before it.
     pub fn extend(&mut self, ctx: &BuildContext, k: usize, cache: &mut CompatCache) {
         let world: Vec<WorldFeatures> = (0..=k).map(|i| world_of(ctx, i)).collect();
+        let gates = GateFeature::of_part(&world[k], &ctx.noise[k]);
         for a in 0..k {
-            self.add_pair(ctx, &world, a, k, cache);
+            self.add_pair(ctx, &world, &gates, a, k, cache);
         }
     }
 
@@ -133,6 +137,7 @@ impl Graph {
         &mut self,
         ctx: &BuildContext,
         world: &[WorldFeatures],
+        gates_b: &[Vec<GateFeature>; 2],
         a: usize,
         b: usize,
         cache: &mut CompatCache,
@@ -144,8 +149,13 @@ impl Graph {
         let start = self.candidates.len();
         for kind in [RelationKind::Coplanar, RelationKind::Colinear] {
             let (wa, wb, na, nb) = (&world[a], &world[b], &noise[a], &noise[b]);
-            let bounds: Vec<f64> = (0..wb.count(kind))
-                .map(|fb| errors::angle_gate(wa, na, wb, nb, kind, fb, ctx.gate_k))
+            let gates = match kind {
+                RelationKind::Coplanar => &gates_b[0],
+                RelationKind::Colinear => &gates_b[1],
+            };
+            let bounds: Vec<f64> = gates
+                .iter()
+                .map(|fb| errors::angle_gate(wa, na, fb, ctx.gate_k))
                 .collect();
             let cos_bounds: Vec<f64> = bounds.iter().map(|&b| errors::cos_surely_over(b)).collect();
             for fa in 0..wa.count(kind) {
