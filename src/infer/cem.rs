@@ -288,9 +288,12 @@ pub(super) fn enter_part(
         let nk_world = WorldNoise::new(&x[k], &nk);
         // The candidate with the most evidence, and its decision.
         let mut best: Option<(usize, f64, f64, PairErrors)> = None;
-        let mut still_open = Vec::with_capacity(open.len());
         let new_taken = &taken[checked..];
-        for (c, e) in open.drain(..) {
+        // Those kept are compacted in place, in order (ties go to the first): most stay
+        // where they are, and their entries are not moved.
+        let mut kept = 0;
+        for i in 0..open.len() {
+            let (c, cached) = open[i];
             if new_taken.contains(&c)
                 || (prior != Prior::Independent
                     && new_taken.iter().any(|&t| graph.contradicts(c, t)))
@@ -301,7 +304,7 @@ pub(super) fn enter_part(
             let j = if cand.a == k { cand.b } else { cand.a };
             let wj = world[j].as_ref().expect("active part");
             let kind = cand.kind();
-            let (e, sj) = e.unwrap_or_else(|| {
+            let (e, sj) = cached.unwrap_or_else(|| {
                 let (wa, wb) = if cand.a == k { (&wk, wj) } else { (wj, &wk) };
                 let e = pair_errors(wa, wb, cand.pair);
                 let sj = others_world[j].as_ref().map(|wn| e.spread_in(wn, kind));
@@ -320,10 +323,13 @@ pub(super) fn enter_part(
             // Each relation taken only sharpens the part, so a candidate far outside its
             // deviation now will not come back within it: stop judging it.
             if gain.evidence > -tau(opts, kind) {
-                still_open.push((c, Some((e, sj))));
+                if kept != i || cached.is_none() {
+                    open[kept] = (c, Some((e, sj)));
+                }
+                kept += 1;
             }
         }
-        open = still_open;
+        open.truncate(kept);
         checked = taken.len();
         let Some((c, _, gain, best_errors)) = best else {
             break;
