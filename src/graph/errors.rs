@@ -280,21 +280,39 @@ pub fn pair_errors_at(
 
 /// g Σ gᵀ for a row g and a symmetric Σ, by hand: this runs for every candidate judged.
 fn quad(g: &RowVector6<f64>, cov: &Matrix6<f64>) -> f64 {
-    bilinear(g, cov, g)
-}
-
-/// g Σ hᵀ for rows g, h and a symmetric Σ, by hand (nalgebra's row-times-matrix copies
-/// its operands here).
-fn bilinear(g: &RowVector6<f64>, cov: &Matrix6<f64>, h: &RowVector6<f64>) -> f64 {
     // A fixed-size array, so that every index is seen in bounds and the loops unroll.
     let c: &[f64; 36] = cov.as_slice().try_into().expect("6 × 6");
     let mut s = 0.0;
     for i in 0..6 {
         let mut t = 0.0;
         for j in 0..6 {
-            t += c[6 * j + i] * h[j];
+            t += c[6 * j + i] * g[j];
         }
         s += g[i] * t;
+    }
+    s
+}
+
+/// g Σ for a row g, summed as nalgebra's `g * Σ` sums it (each column over the rows in
+/// order, from the first product), without its temporaries.
+fn row_times(g: &RowVector6<f64>, cov: &Matrix6<f64>) -> [f64; 6] {
+    let c: &[f64; 36] = cov.as_slice().try_into().expect("6 × 6");
+    let mut out = [0.0; 6];
+    for (j, o) in out.iter_mut().enumerate() {
+        let mut t = g[0] * c[6 * j];
+        for r in 1..6 {
+            t += g[r] * c[6 * j + r];
+        }
+        *o = t;
+    }
+    out
+}
+
+/// (g Σ) hᵀ from g Σ (`row_times`), summed as nalgebra's product of a row and a column.
+fn times_row(gc: &[f64; 6], h: &RowVector6<f64>) -> f64 {
+    let mut s = gc[0] * h[0];
+    for j in 1..6 {
+        s += gc[j] * h[j];
     }
     s
 }
@@ -394,7 +412,8 @@ impl PairErrors {
             RelationKind::Coplanar => [quad(&row(&self.dir), c), 0.0, 0.0],
             RelationKind::Colinear => {
                 let g = [row(&e1), row(&e2)];
-                [(0, 0), (0, 1), (1, 1)].map(|(i, j)| bilinear(&g[i], c, &g[j]))
+                let gc = [row_times(&g[0], c), row_times(&g[1], c)];
+                [(0, 0), (0, 1), (1, 1)].map(|(i, j)| times_row(&gc[i], &g[j]))
             }
         };
         Spread { angle, offset }

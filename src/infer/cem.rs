@@ -254,7 +254,7 @@ pub(super) fn enter_part(
     // The feature classes of the relations taken: a relation that leaves the constraints
     // of the last refit as they were (one implied by those taken) is added without
     // refitting.
-    let mut fitted = PartClasses::new(k);
+    let mut classes = PartClasses::new(k);
     if let Some(c) = forced {
         // A relation the part is known to take (see `revise`): fitted first, the rest
         // judged against the pose it gives.
@@ -263,7 +263,7 @@ pub(super) fn enter_part(
         let rels = [graph.candidates[c]];
         let mut xs = x.to_vec();
         m_step(&local, &mut xs, &rels, opts.sigma_rel, 30);
-        fitted.add(&rels[0]);
+        classes.add(&rels[0]);
         x[k] = xs[k];
         let other = if rels[0].a == k { rels[0].b } else { rels[0].a };
         rows.clear();
@@ -342,7 +342,7 @@ pub(super) fn enter_part(
         taken.push(c);
         on[c] = true;
         let rels: Vec<Candidate> = taken.iter().map(|&t| graph.candidates[t]).collect();
-        let unchanged = fitted.leaves_constraints(&graph.candidates[c]);
+        let unchanged = classes.leaves_constraints(&graph.candidates[c]);
         debug_assert_eq!(
             unchanged,
             super::classes::spanning(&local, &rels)
@@ -354,7 +354,7 @@ pub(super) fn enter_part(
             super::classes::spanning(&local, &rels[..rels.len() - 1]),
         );
         if unchanged {
-            fitted.add(&graph.candidates[c]);
+            classes.add(&graph.candidates[c]);
             // The pose stays where the same constraints put it, so only the new relation's
             // information is new.
             let r = &graph.candidates[c];
@@ -380,7 +380,7 @@ pub(super) fn enter_part(
             open.retain(|&(d, _)| d != c);
             continue;
         }
-        fitted.add(r);
+        classes.add(r);
         x[k] = xs[k];
         // Part k moved: every candidate's errors are worked out again.
         for (_, e) in &mut open {

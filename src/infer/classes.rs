@@ -133,13 +133,17 @@ pub fn spanning(p: &Problem, chosen: &[Candidate]) -> Vec<Candidate> {
 /// (`Problem::only_free`): what tells part k's admission whether a relation it takes
 /// changes the constraints of its refit, without forming `spanning` again after each one.
 ///
-/// Every relation touches part k and every other part is fixed, so each class holds a
-/// feature of a fixed part; `spanning` joins each feature of the class to the first of
-/// those (its root), except the root's own part's: a fixed part's features are left
-/// unconstrained, and another feature of the root's part is joined to one of part k. So
-/// a relation leaves the constraints as they were when its feature on k is in a class
-/// already, and its other feature is in the same class, or is new and not on the root's
-/// part.
+/// Every relation touches part k and every other part is held, so each class holds a
+/// feature of a held part, and `spanning` takes the first of those (in the order it meets
+/// features) as the class's root. It joins each of the class's features on k to the
+/// root; a feature of another held part gets no constraint (both ends held); another
+/// feature of the root's own part is joined to the class's first member off that part,
+/// which is on k (the relation that brought the root in brought its k end beside it). So:
+/// - a relation whose feature on k is new adds a constraint;
+/// - one that merges two classes moves one class's k features to the other's root;
+/// - one whose two features are in one class already changes nothing;
+/// - one whose feature on k is in a class and whose other feature is new changes
+///   nothing unless that feature is on the root's part.
 #[derive(Debug, Clone)]
 pub(super) struct PartClasses {
     k: usize,
