@@ -341,18 +341,20 @@ pub(super) fn enter_part(
         }
         taken.push(c);
         on[c] = true;
-        let rels: Vec<Candidate> = taken.iter().map(|&t| graph.candidates[t]).collect();
         let unchanged = classes.leaves_constraints(&graph.candidates[c]);
-        debug_assert_eq!(
-            unchanged,
-            super::classes::spanning(&local, &rels)
-                == super::classes::spanning(&local, &rels[..rels.len() - 1]),
-            "part {k} taking {:?}: {:?} / {:?} / {:?}",
-            graph.candidates[c],
-            rels,
-            super::classes::spanning(&local, &rels),
-            super::classes::spanning(&local, &rels[..rels.len() - 1]),
-        );
+        // In debug builds (every test), checked against forming the constraints anew.
+        #[cfg(debug_assertions)]
+        {
+            let rels: Vec<Candidate> = taken.iter().map(|&t| graph.candidates[t]).collect();
+            let before = super::classes::spanning(&local, &rels[..rels.len() - 1]);
+            let after = super::classes::spanning(&local, &rels);
+            assert_eq!(
+                unchanged,
+                after == before,
+                "part {k} taking {:?}: {rels:?} / {after:?} / {before:?}",
+                graph.candidates[c]
+            );
+        }
         if unchanged {
             classes.add(&graph.candidates[c]);
             // The pose stays where the same constraints put it, so only the new relation's
@@ -364,6 +366,8 @@ pub(super) fn enter_part(
             info += relation_information(&rows, r.a == k, &factors[other], opts.sigma_rel);
             continue;
         }
+        // Only a refit needs the relations themselves.
+        let rels: Vec<Candidate> = taken.iter().map(|&t| graph.candidates[t]).collect();
         let mut xs = x.to_vec();
         m_step(&local, &mut xs, &rels, opts.sigma_rel, 30);
         // The refit shows what the relation costs the part's observation; one that costs
