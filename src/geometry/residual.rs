@@ -34,17 +34,18 @@ impl FeaturePair {
     }
 }
 
+/// `dp`: the derivative of r with respect to the world point p = R_a s + t_a, as a world
+/// vector; `dp_in_a`: the same vector in part a's axes, which the callers take once per
+/// feature because `dp` does not change from sample to sample; `dq_b`: the derivatives of r
+/// with respect to δt_b and δθ_b.
 fn row(
     r: f64,
     dp: &Vector3<f64>,
-    world_from_a: &Pose,
+    dp_in_a: &Vector3<f64>,
     s: &Point3<f64>,
     dq_b: (&Vector3<f64>, &Vector3<f64>),
 ) -> Row {
-    // dp: derivative of r w.r.t. the world point p = R_a s + t_a (as a world vector)
-    // dq_b: derivative of r w.r.t. δt_b and δθ_b
-    let u = world_from_a.rotation.inverse_transform_vector(dp);
-    let ja_rot = s.coords.cross(&u);
+    let ja_rot = s.coords.cross(dp_in_a);
     Row {
         r,
         ja: RowVector6::new(dp.x, dp.y, dp.z, ja_rot.x, ja_rot.y, ja_rot.z),
@@ -63,13 +64,14 @@ pub fn coplanar_rows(
     let n_b = pb.normal.into_inner();
     let d_b = pb.offset();
     let n_w = world_from_b.rotation * n_b;
+    let n_in_a = world_from_a.rotation.inverse_transform_vector(&n_w);
     for s in &pa.samples {
         let p = world_from_a * s;
         let q = world_from_b.inverse_transform_point(&p);
         let r = n_b.dot(&q.coords) + d_b;
         let jt_b = -n_w;
         let jr_b = n_b.cross(&q.coords);
-        out.push(row(r, &n_w, world_from_a, s, (&jt_b, &jr_b)));
+        out.push(row(r, &n_w, &n_in_a, s, (&jt_b, &jr_b)));
     }
 }
 
@@ -90,16 +92,18 @@ pub fn colinear_rows(
         .into_inner();
     // d r / d p (world) = P R_bᵀ; d r / d δt_b = -P R_bᵀ; d r / d δθ_b = P [q]×
     let dr_dp = proj * rb_t;
+    let dp_rows: [Vector3<f64>; 3] = std::array::from_fn(|c| dr_dp.row(c).transpose());
+    let dp_in_a = dp_rows.map(|dp| world_from_a.rotation.inverse_transform_vector(&dp));
     for s in &aa.samples {
         let p = world_from_a * s;
         let q = world_from_b.inverse_transform_point(&p);
         let r = proj * (q - ab.point);
         let dr_dthb = proj * skew(&q.coords);
         for c in 0..3 {
-            let dp = dr_dp.row(c).transpose();
+            let dp = &dp_rows[c];
             let jt_b = -dp;
             let jr_b = dr_dthb.row(c).transpose();
-            out.push(row(r[c], &dp, world_from_a, s, (&jt_b, &jr_b)));
+            out.push(row(r[c], dp, &dp_in_a[c], s, (&jt_b, &jr_b)));
         }
     }
 }

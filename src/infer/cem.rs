@@ -293,7 +293,7 @@ pub(super) fn enter_part(
         // where they are, and their entries are not moved.
         let mut kept = 0;
         for i in 0..open.len() {
-            let (c, cached) = open[i];
+            let c = open[i].0;
             if new_taken.contains(&c)
                 || (prior != Prior::Independent
                     && new_taken.iter().any(|&t| graph.contradicts(c, t)))
@@ -304,7 +304,9 @@ pub(super) fn enter_part(
             let j = if cand.a == k { cand.b } else { cand.a };
             let wj = world[j].as_ref().expect("active part");
             let kind = cand.kind();
-            let (e, sj) = cached.unwrap_or_else(|| {
+            // Worked out in place and read by reference: an entry is too large to copy
+            // for every judgement.
+            let (e, sj) = open[i].1.get_or_insert_with(|| {
                 let (wa, wb) = if cand.a == k { (&wk, wj) } else { (wj, &wk) };
                 let e = pair_errors(wa, wb, cand.pair);
                 let sj = others_world[j].as_ref().map(|wn| e.spread_in(wn, kind));
@@ -318,13 +320,13 @@ pub(super) fn enter_part(
             };
             let gain = gain_from(p, &n, None, cand, opts);
             if gain.evidence > 0.0 && best.is_none_or(|b| gain.evidence > b.1) {
-                best = Some((c, gain.evidence, gain.decision, e));
+                best = Some((c, gain.evidence, gain.decision, *e));
             }
             // Each relation taken only sharpens the part, so a candidate far outside its
             // deviation now will not come back within it: stop judging it.
             if gain.evidence > -tau(opts, kind) {
-                if kept != i || cached.is_none() {
-                    open[kept] = (c, Some((e, sj)));
+                if kept != i {
+                    open[kept] = open[i];
                 }
                 kept += 1;
             }
