@@ -103,8 +103,11 @@ pub struct PairErrors {
     pub offset: f64,
     mid: Point3<f64>,
     dir: Vector3<f64>,
+    /// `across(dir)`, kept: a candidate's errors are judged again after each relation its
+    /// part takes, and the basis costs a square root each time.
+    across: (Vector3<f64>, Vector3<f64>),
     /// The angle and (of two axes) the offset as 2-vectors across `dir`, in the basis
-    /// `across(dir)`: the parts' uncertainty is seldom alike in both directions.
+    /// `across`: the parts' uncertainty is seldom alike in both directions.
     angle_vec: [f64; 2],
     offset_vec: [f64; 2],
 }
@@ -273,6 +276,7 @@ pub fn pair_errors_at(
         offset,
         mid: Point3::from((fa.centroid.coords + fb.centroid.coords) * 0.5),
         dir: fb.dir,
+        across: (e1, e2),
         angle_vec,
         offset_vec,
     }
@@ -363,8 +367,7 @@ fn offset_variance(pose: &Pose, noise: &PartNoise, e: &PairErrors, kind: Relatio
     match kind {
         RelationKind::Coplanar => disp(&e.dir),
         RelationKind::Colinear => {
-            let e1 = crate::graph::any_perpendicular(&e.dir);
-            let e2 = e.dir.cross(&e1);
+            let (e1, e2) = e.across;
             0.5 * (disp(&e1) + disp(&e2))
         }
     }
@@ -397,7 +400,7 @@ impl PairErrors {
     /// `spread` from the part's noise already turned to world axes: a caller that judges
     /// many candidates of one part at one noise turns it once.
     pub fn spread_in(&self, wn: &WorldNoise, kind: RelationKind) -> Spread {
-        let (e1, e2) = across(&self.dir);
+        let (e1, e2) = self.across;
         let c = &wn.cov;
         let rot = c.fixed_view::<3, 3>(3, 3);
         let re = [rot * e1, rot * e2];
