@@ -21,8 +21,8 @@ fn add_rows(
     g: &mut DVector<f64>,
 ) {
     let (va, vb) = (p.var[c.a], p.var[c.b]);
+    h.add_rows(va, vb, rows.iter().map(|r| (&r.ja, &r.jb)), w);
     for r in rows {
-        h.add_row(va, &r.ja, vb, &r.jb, w);
         if let Some(a) = va {
             let mut gb = g.fixed_view_mut::<6, 1>(6 * a, 0);
             gb += (w * r.r) * r.ja.transpose();

@@ -206,8 +206,12 @@ fn restoration(
 ) -> (DVector<f64>, DVector<f64>) {
     let mut jtj = BlockSym::new(nvars);
     let mut jtf = DVector::zeros(6 * nvars);
+    // A relation's compressed rows come one after another, all on the same blocks.
+    for rel in lin.blocks.chunk_by(|x, y| (x.0, x.2) == (y.0, y.2)) {
+        let (a, b) = (rel[0].0, rel[0].2);
+        jtj.add_rows(a, b, rel.iter().map(|(_, ja, _, jb)| (ja, jb)), 1.0);
+    }
     for ((a, ja, b, jb), f) in lin.blocks.iter().zip(&lin.f) {
-        jtj.add_row(*a, ja, *b, jb, 1.0);
         for (blk, j) in [(a, ja), (b, jb)] {
             if let Some(v) = blk {
                 let mut seg = jtf.fixed_view_mut::<6, 1>(6 * v, 0);

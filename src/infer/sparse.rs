@@ -91,6 +91,50 @@ impl BlockSym {
         }
     }
 
+    /// `add_row` for each of `rows`, all touching blocks a and b (one relation's rows):
+    /// the three blocks are looked up once, not once per row. Each block sums its rows'
+    /// terms in the same order as `add_row` would, so the sums are the same to the bit.
+    pub fn add_rows<'r>(
+        &mut self,
+        a: Option<usize>,
+        b: Option<usize>,
+        rows: impl IntoIterator<Item = (&'r RowVector6<f64>, &'r RowVector6<f64>)>,
+        w: f64,
+    ) {
+        let mut rows = rows.into_iter().peekable();
+        let (Some(a), Some(b)) = (a, b) else {
+            for (ja, jb) in rows {
+                self.add_row(a, ja, b, jb, w);
+            }
+            return;
+        };
+        // No row, no block: a block made here would change the sparsity pattern.
+        if a == b || rows.peek().is_none() {
+            for (ja, jb) in rows {
+                self.add_row(Some(a), ja, Some(b), jb, w);
+            }
+            return;
+        }
+        let off = (a.min(b), a.max(b));
+        for key in [(a, a), (b, b), off] {
+            self.blocks.entry(key).or_insert_with(Matrix6::zeros);
+        }
+        let [Some(aa), Some(bb), Some(ab)] = self.blocks.get_disjoint_mut([&(a, a), &(b, b), &off])
+        else {
+            unreachable!("the three blocks were just made");
+        };
+        for (ja, jb) in rows {
+            *aa += w * ja.transpose() * ja;
+            *bb += w * jb.transpose() * jb;
+            let m = w * ja.transpose() * jb;
+            if a <= b {
+                *ab += m;
+            } else {
+                *ab += m.transpose();
+            }
+        }
+    }
+
     fn diagonal(&self) -> Vec<f64> {
         let mut d = vec![0.0; 6 * self.n];
         for (&(i, j), m) in &self.blocks {
@@ -347,6 +391,39 @@ mod tests {
     fn dense_and_sparse_paths_solve_the_damped_system() {
         check(3);
         check(DENSE_BLOCKS + 9);
+    }
+
+    /// One relation's rows added at once give the blocks, bit for bit, that adding them
+    /// row by row gives: either part first, either part fixed, rows on top of blocks
+    /// already there, and no block where there is no row.
+    #[test]
+    fn rows_added_at_once_sum_as_row_by_row() {
+        let row = |k: usize| RowVector6::from_fn(|_, j| ((7 * k + 3 * j) as f64 * 0.37).sin());
+        let rows: Vec<(RowVector6<f64>, RowVector6<f64>)> =
+            (0..9).map(|k| (row(k), row(k + 20) * 3.1)).collect();
+        for (a, b) in [
+            (Some(1), Some(3)),
+            (Some(3), Some(1)),
+            (None, Some(2)),
+            (Some(2), None),
+        ] {
+            let (mut each, mut once) = (BlockSym::new(4), BlockSym::new(4));
+            for h in [&mut each, &mut once] {
+                h.add(1, 3, &Matrix6::from_fn(|i, j| (i * 6 + j) as f64 / 7.0));
+                h.add(2, 2, &Matrix6::identity());
+            }
+            for (ja, jb) in &rows {
+                each.add_row(a, ja, b, jb, 0.3);
+            }
+            once.add_rows(a, b, rows.iter().map(|(ja, jb)| (ja, jb)), 0.3);
+            once.add_rows(Some(0), Some(2), std::iter::empty(), 0.3);
+            let sorted = |h: &BlockSym| {
+                let mut v: Vec<_> = h.blocks.iter().map(|(k, m)| (*k, *m)).collect();
+                v.sort_by_key(|e| e.0);
+                v
+            };
+            assert_eq!(sorted(&each), sorted(&once), "{a:?} {b:?}");
+        }
     }
 
     #[test]
