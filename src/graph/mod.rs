@@ -169,7 +169,7 @@ impl Graph {
                         continue;
                     }
                     let e = errors::pair_errors_at(wa, wb, pair, angle);
-                    if e.within_offset_gate(wa, na, wb, nb, kind, ctx.gate_k) {
+                    if e.within_offset_gate((wa, na), (wb, nb), kind, ctx.gate_k) {
                         self.candidates.push(Candidate { a, b, pair });
                     }
                 }

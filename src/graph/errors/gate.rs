@@ -72,13 +72,11 @@ fn offset_variance(pose: &Pose, noise: &PartNoise, e: &PairErrors, kind: Relatio
 
 impl PairErrors {
     /// The offset half of the gate (`angle_gate` is the other): within k of its
-    /// predicted deviation.
+    /// predicted deviation. Each part as its features and its noise.
     pub fn within_offset_gate(
         &self,
-        wa: &WorldFeatures,
-        na: &PartNoise,
-        wb: &WorldFeatures,
-        nb: &PartNoise,
+        (wa, na): (&WorldFeatures, &PartNoise),
+        (wb, nb): (&WorldFeatures, &PartNoise),
         kind: RelationKind,
         k: f64,
     ) -> bool {
