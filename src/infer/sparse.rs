@@ -108,7 +108,8 @@ impl BlockSym {
             }
             return;
         };
-        // No row, no block: a block made here would change the sparsity pattern.
+        // No row, no block: one made here would change the sparsity pattern. A part
+        // against itself (no relation is) is left to `add_row` too.
         if a == b || rows.peek().is_none() {
             for (ja, jb) in rows {
                 self.add_row(Some(a), ja, Some(b), jb, w);
