@@ -13,6 +13,7 @@ pub mod eval;
 pub mod frames;
 pub mod geometry;
 pub mod graph;
+pub mod heap;
 pub mod infer;
 pub mod plan;
 pub mod rapid;
