@@ -363,6 +363,7 @@ pub fn refine(p: &Problem, x0: &[Pose], cons: &[Candidate], max_iter: usize) -> 
     let mut last_step = f64::INFINITY;
     let mut factor = FactorCache::default();
     let mut qp = Qp::default();
+    let mut sqp_converged = false;
     for _ in 0..max_iter {
         iterations += 1;
         let lin = compress(p, &x, cons);
@@ -395,6 +396,7 @@ pub fn refine(p: &Problem, x0: &[Pose], cons: &[Candidate], max_iter: usize) -> 
         let settled = step <= STEP_MM || (step <= STEP_FLOOR_MM && step > 0.5 * last_step);
         last_step = step;
         if qp_solved && worst <= TARGET_MM && settled {
+            sqp_converged = true;
             break;
         }
         history.push(worst);
@@ -410,8 +412,10 @@ pub fn refine(p: &Problem, x0: &[Pose], cons: &[Candidate], max_iter: usize) -> 
             break;
         }
     }
-    // Polish with pure restoration steps: they make the constraints exact to rounding.
-    for _ in 0..3 {
+    // Where the SQP stopped short of its target, polish with pure restoration steps: they
+    // make the constraints exact to rounding. Where it met it, they would move the poses
+    // by less than `TARGET_MM`, and cost a tenth of a large refinement.
+    for _ in 0..if sqp_converged { 0 } else { 3 } {
         let lin = compress(p, &x, cons);
         let (dc, _) = restoration(p.nvars, &lin, &DVector::zeros(n), &mut factor);
         let trial = p.retract_all(&x, &dc);
