@@ -16,7 +16,7 @@ pub use compat::CompatCache;
 use crate::catalog::Catalog;
 use crate::geometry::{FeaturePair, Pose, RelationKind};
 use crate::scene::Scene;
-use errors::{GateFeature, PartNoise, WorldFeatures};
+use errors::{GateNoise, PartNoise, WorldFeatures};
 
 /// A candidate relation between feature `pair.fa` of part `a` and `pair.fb` of part `b`
 /// (part indices into the scene, a < b).
@@ -103,13 +103,10 @@ pub fn build(
     };
     let n = scene.parts.len();
     let world: Vec<WorldFeatures> = (0..n).map(|i| world_of(&ctx, i)).collect();
-    let gates: Vec<[Vec<GateFeature>; 2]> = (0..n)
-        .map(|i| GateFeature::of_part(&world[i], &noise[i]))
-        .collect();
     let mut g = Graph::default();
     for a in 0..n {
-        for (b, gates_b) in gates.iter().enumerate().skip(a + 1) {
-            g.add_pair(&ctx, &world, gates_b, a, b, cache);
+        for b in a + 1..n {
+            g.add_pair(&ctx, &world, a, b, cache);
         }
     }
     g
@@ -127,9 +124,8 @@ impl Graph {
     /// part before it.
     pub fn extend(&mut self, ctx: &BuildContext, k: usize, cache: &mut CompatCache) {
         let world: Vec<WorldFeatures> = (0..=k).map(|i| world_of(ctx, i)).collect();
-        let gates = GateFeature::of_part(&world[k], &ctx.noise[k]);
         for a in 0..k {
-            self.add_pair(ctx, &world, &gates, a, k, cache);
+            self.add_pair(ctx, &world, a, k, cache);
         }
     }
 
@@ -137,7 +133,6 @@ impl Graph {
         &mut self,
         ctx: &BuildContext,
         world: &[WorldFeatures],
-        gates_b: &[Vec<GateFeature>; 2],
         a: usize,
         b: usize,
         cache: &mut CompatCache,
@@ -147,21 +142,15 @@ impl Graph {
             return;
         }
         let start = self.candidates.len();
+        let (wa, wb) = (&world[a], &world[b]);
+        let (na, nb) = (GateNoise::of(&noise[a]), GateNoise::of(&noise[b]));
+        let bound = errors::angle_gate(&na, &nb, ctx.gate_k);
+        let cos_bound = errors::cos_surely_over(bound);
         for kind in [RelationKind::Coplanar, RelationKind::Colinear] {
-            let (wa, wb, na, nb) = (&world[a], &world[b], &noise[a], &noise[b]);
-            let gates = match kind {
-                RelationKind::Coplanar => &gates_b[0],
-                RelationKind::Colinear => &gates_b[1],
-            };
-            let bounds: Vec<f64> = gates
-                .iter()
-                .map(|fb| errors::angle_gate(wa, na, fb, ctx.gate_k))
-                .collect();
-            let cos_bounds: Vec<f64> = bounds.iter().map(|&b| errors::cos_surely_over(b)).collect();
             for fa in 0..wa.count(kind) {
-                for (fb, &bound) in bounds.iter().enumerate() {
+                for fb in 0..wb.count(kind) {
                     let pair = FeaturePair { kind, fa, fb };
-                    if errors::pair_abs_cos(wa, wb, pair) < cos_bounds[fb] {
+                    if errors::pair_abs_cos(wa, wb, pair) < cos_bound {
                         continue;
                     }
                     let angle = errors::pair_angle(wa, wb, pair);
@@ -169,7 +158,7 @@ impl Graph {
                         continue;
                     }
                     let e = errors::pair_errors_at(wa, wb, pair, angle);
-                    if e.within_offset_gate((wa, na), (wb, nb), kind, ctx.gate_k) {
+                    if e.within_offset_gate((wa, &na), (wb, &nb), kind, ctx.gate_k) {
                         self.candidates.push(Candidate { a, b, pair });
                     }
                 }

@@ -1,13 +1,14 @@
 //! The candidate gate: which feature pairs of two parts become candidates at all. The
 //! angle is judged first, by its cosine and then against k deviations predicted from both
-//! parts' pose uncertainty (`angle_gate`); the offset after it (`within_offset_gate`). Most
-//! feature pairs of a scene are not even parallel, so this runs for every pair of parts
-//! and must be cheap; what the gate lets through is judged in full by `PairErrors`.
+//! parts' pose uncertainty at their observations (`angle_gate`); the offset after it
+//! (`within_offset_gate`). Most feature pairs of a scene are not even parallel, so this
+//! runs for every pair of parts and must be cheap; what the gate lets through is judged in
+//! full by `PairErrors`.
 
-use super::{across, exact, quad, PairErrors, PartNoise, WorldFeatures};
+use super::{PairErrors, PartNoise, WorldFeatures};
 use super::{SLACK_ANGLE_RAD, SLACK_OFFSET_MM};
 use crate::geometry::{Pose, RelationKind};
-use nalgebra::{Matrix6, RowVector6, Vector3};
+use nalgebra::Vector3;
 
 /// The cosine under which a pair's angle is surely above `bound` (rad): most feature
 /// pairs of a scene are not even parallel, and the cosine of their directions tells so
@@ -23,49 +24,40 @@ pub fn cos_surely_over(bound: f64) -> f64 {
     }
 }
 
-/// `quad` for a row whose translation part is zero: only the rotation block counts.
-fn quad_rot(l: &Vector3<f64>, cov: &Matrix6<f64>) -> f64 {
-    let c = cov.as_slice();
-    let mut s = 0.0;
-    for i in 0..3 {
-        let mut t = 0.0;
-        for j in 0..3 {
-            t += c[6 * (j + 3) + i + 3] * l[j];
+/// A part's pose uncertainty as the gate sees it: the largest variance of its
+/// translation's axes (mm²) and of its rotation's (rad²). The gate is applied at the
+/// observations, where the three of each are alike (`PartNoise::observed`), so that a
+/// feature's angle and offset spread alike in every direction and need no 6 × 6 algebra;
+/// elsewhere the largest only lets more through.
+#[derive(Debug, Clone, Copy)]
+pub struct GateNoise {
+    t2: f64,
+    r2: f64,
+}
+
+impl GateNoise {
+    pub fn of(n: &PartNoise) -> Self {
+        let c = &n.cov;
+        GateNoise {
+            t2: c[(0, 0)].max(c[(1, 1)]).max(c[(2, 2)]),
+            r2: c[(3, 3)].max(c[(4, 4)]).max(c[(5, 5)]),
         }
-        s += l[i] * t;
     }
-    s
-}
 
-/// Variance of the angle to a feature line across directions `e1` and `e2` (orthonormal,
-/// `across` its direction) contributed by one part's pose uncertainty.
-fn angle_variance(pose: &Pose, noise: &PartNoise, e1: &Vector3<f64>, e2: &Vector3<f64>) -> f64 {
-    if exact(noise) {
-        return 0.0;
+    /// Variance of the offset contributed by the part's pose uncertainty, for a feature at
+    /// `lever` from the part's origin moving along unit `d`: d·δt + (lever × d)·δθ.
+    fn along(&self, lever: &Vector3<f64>, d: &Vector3<f64>) -> f64 {
+        self.t2 + self.r2 * lever.cross(d).norm_squared()
     }
-    let cov = &noise.cov;
-    let rot = |d: &Vector3<f64>| quad_rot(&pose.rotation.inverse_transform_vector(d), cov);
-    0.5 * (rot(e1) + rot(e2))
-}
 
-/// Variance of the offset contributed by one part's pose uncertainty.
-fn offset_variance(pose: &Pose, noise: &PartNoise, e: &PairErrors, kind: RelationKind) -> f64 {
-    if exact(noise) {
-        return 0.0;
-    }
-    let cov = &noise.cov;
-    let s = pose
-        .rotation
-        .inverse_transform_vector(&(e.mid - pose.translation.vector).coords);
-    let disp = |d: &Vector3<f64>| {
-        let m = s.cross(&pose.rotation.inverse_transform_vector(d));
-        quad(&RowVector6::new(d.x, d.y, d.z, m.x, m.y, m.z), cov)
-    };
-    match kind {
-        RelationKind::Coplanar => disp(&e.dir),
-        RelationKind::Colinear => {
-            let (e1, e2) = e.across;
-            0.5 * (disp(&e1) + disp(&e2))
+    fn offset_variance(&self, pose: &Pose, e: &PairErrors, kind: RelationKind) -> f64 {
+        let lever = e.mid - pose.translation.vector;
+        match kind {
+            RelationKind::Coplanar => self.along(&lever.coords, &e.dir),
+            RelationKind::Colinear => {
+                let (e1, e2) = e.across;
+                0.5 * (self.along(&lever.coords, &e1) + self.along(&lever.coords, &e2))
+            }
         }
     }
 }
@@ -75,62 +67,73 @@ impl PairErrors {
     /// predicted deviation. Each part as its features and its noise.
     pub fn within_offset_gate(
         &self,
-        (wa, na): (&WorldFeatures, &PartNoise),
-        (wb, nb): (&WorldFeatures, &PartNoise),
+        (wa, na): (&WorldFeatures, &GateNoise),
+        (wb, nb): (&WorldFeatures, &GateNoise),
         kind: RelationKind,
         k: f64,
     ) -> bool {
-        let vo = offset_variance(&wa.pose, na, self, kind)
-            + offset_variance(&wb.pose, nb, self, kind)
+        let vo = na.offset_variance(&wa.pose, self, kind)
+            + nb.offset_variance(&wb.pose, self, kind)
             + SLACK_OFFSET_MM.powi(2);
         self.offset <= k * vo.sqrt()
     }
 }
 
-/// What the angle gate needs of one feature of part b, worked out once per part rather than
-/// once for each part a it is judged against: the directions across its line, and part
-/// b's own share of the angle's variance.
-#[derive(Debug, Clone, Copy)]
-pub struct GateFeature {
-    e1: Vector3<f64>,
-    e2: Vector3<f64>,
-    own: f64,
-}
-
-impl GateFeature {
-    pub fn new(w: &WorldFeatures, n: &PartNoise, kind: RelationKind, f: usize) -> Self {
-        let (e1, e2) = across(&w.get(kind, f).dir);
-        GateFeature {
-            e1,
-            e2,
-            own: angle_variance(&w.pose, n, &e1, &e2),
-        }
-    }
-
-    /// The features of one part, planes then axes.
-    pub fn of_part(w: &WorldFeatures, n: &PartNoise) -> [Vec<GateFeature>; 2] {
-        [RelationKind::Coplanar, RelationKind::Colinear].map(|kind| {
-            (0..w.count(kind))
-                .map(|f| Self::new(w, n, kind, f))
-                .collect()
-        })
-    }
-}
-
-/// The largest angle (rad) the gate lets through between any feature of part a and
-/// feature `fb` of part b (`GateFeature`): k of its predicted deviation. The angle is
-/// judged first and apart, before the pair's other errors are worked out: most feature
-/// pairs of a scene are not even parallel. Against the mean of the directions' variances:
-/// at the observations, where the gate is applied, a part's uncertainty is alike in every
-/// direction.
-pub fn angle_gate(wa: &WorldFeatures, na: &PartNoise, fb: &GateFeature, k: f64) -> f64 {
-    let va = angle_variance(&wa.pose, na, &fb.e1, &fb.e2) + fb.own + SLACK_ANGLE_RAD.powi(2);
-    k * va.sqrt()
+/// The largest angle (rad) the gate lets through between a feature of part a and one of
+/// part b: k of its predicted deviation. The angle is judged first and apart, before the
+/// pair's other errors are worked out: most feature pairs of a scene are not even
+/// parallel. A unit direction turned by a rotation uncertain by r² per axis moves by r²
+/// in each direction across it, whichever the feature.
+pub fn angle_gate(na: &GateNoise, nb: &GateNoise, k: f64) -> f64 {
+    k * (na.r2 + nb.r2 + SLACK_ANGLE_RAD.powi(2)).sqrt()
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::graph::errors::{across, quad};
+    use nalgebra::{Isometry3, RowVector6, Translation3, UnitQuaternion};
+
+    /// At a part's observation the gate's shortcut gives the variances of the full 6 × 6
+    /// forms: a feature's offset along d at lever s (part axes) moves by d·δt + (s × d)·δθ,
+    /// δθ in part axes, and a direction across a feature turns by its rotation's share.
+    #[test]
+    fn gate_variances_are_those_of_the_observed_covariance() {
+        let noise = PartNoise::observed(1.7, 2.3);
+        let g = GateNoise::of(&noise);
+        let pose: Pose = Isometry3::from_parts(
+            Translation3::new(40.0, -25.0, 12.0),
+            UnitQuaternion::from_euler_angles(0.4, -1.1, 2.0),
+        );
+        for i in 0..20 {
+            let t = i as f64;
+            let mid = nalgebra::Point3::new(3.0 * t.sin() + 50.0, 7.0 * t.cos(), 0.5 * t);
+            let d = Vector3::new((1.3 * t).cos(), (0.7 * t).sin(), 0.4).normalize();
+            let s = pose
+                .rotation
+                .inverse_transform_vector(&(mid - pose.translation.vector).coords);
+            let full = |d: &Vector3<f64>| {
+                let m = s.cross(&pose.rotation.inverse_transform_vector(d));
+                quad(&RowVector6::new(d.x, d.y, d.z, m.x, m.y, m.z), &noise.cov)
+            };
+            let lever = mid - pose.translation.vector;
+            let short = g.along(&lever.coords, &d);
+            assert!(
+                (short - full(&d)).abs() <= 1e-12 * full(&d),
+                "{short} vs {}",
+                full(&d)
+            );
+            // A direction across the feature: the rotation block alone.
+            let (e1, _) = across(&d);
+            let l = pose.rotation.inverse_transform_vector(&e1);
+            let turned = quad(&RowVector6::new(0.0, 0.0, 0.0, l.x, l.y, l.z), &noise.cov);
+            assert!(
+                (turned - g.r2).abs() <= 1e-12 * g.r2,
+                "{turned} vs {}",
+                g.r2
+            );
+        }
+    }
 
     /// The cosine prefilter skips only pairs whose angle `pair_angle` would put over the
     /// bound, and it does skip pairs clearly over: at the gate's bounds and the exact test's
