@@ -108,6 +108,15 @@ pub fn sinking(p: &Problem, x: &[Pose], rels: &[Candidate]) -> Vec<Sink> {
                 .fold(0.0, f64::max)
         })
         .collect();
+    // Each part pair's axis relations, in the order of `rels`: found by pair, not by a
+    // scan of every relation for every pair of solids near each other.
+    let mut colinear: HashMap<(usize, usize), Vec<&Candidate>> = HashMap::new();
+    for c in rels.iter().filter(|c| c.kind() == RelationKind::Colinear) {
+        colinear
+            .entry((c.a.min(c.b), c.a.max(c.b)))
+            .or_default()
+            .push(c);
+    }
     let mut out = Vec::new();
     for a in 0..p.n() {
         for b in a + 1..p.n() {
@@ -119,12 +128,7 @@ pub fn sinking(p: &Problem, x: &[Pose], rels: &[Candidate]) -> Vec<Sink> {
                 continue;
             }
             let (mut exempt_a, mut exempt_b) = (Vec::new(), Vec::new());
-            for c in rels {
-                if c.kind() != RelationKind::Colinear
-                    || !((c.a, c.b) == (a, b) || (c.a, c.b) == (b, a))
-                {
-                    continue;
-                }
+            for c in colinear.get(&(a, b)).into_iter().flatten() {
                 let (sa, sb) = shafts(p.type_of(c.a), c.pair.fa, p.type_of(c.b), c.pair.fb);
                 if c.a == a {
                     exempt_a.extend(sa);
