@@ -142,8 +142,8 @@ pub fn admit(
 /// When part k's fit, the others held, leaves one of its relations unsatisfied, the others
 /// move too, in a joint fit and repair.
 pub(super) fn relieve(p: &Problem, s: &mut CemOutcome, active: &[bool], k: usize, opts: &Options) {
-    let strained = s.graph.candidates.iter().zip(&s.on).any(|(c, &o)| {
-        o && (c.a == k || c.b == k) && p.relation_residual(c, &s.poses) > opts.inconsistent_mm
+    let strained = s.graph.of_part(k).iter().any(|&c| {
+        s.on[c] && p.relation_residual(&s.graph.candidates[c], &s.poses) > opts.inconsistent_mm
     });
     if strained {
         let sub = p.restricted(active);
