@@ -280,8 +280,9 @@ pub(super) fn enter_part(
     // or contradicting a taken one leaves the list, so each pass checks only against
     // those taken since.
     let mut checked = 0;
+    // Part k's features in world axes, formed again only when a refit moves it.
+    let mut wk = WorldFeatures::new(p.type_of(k), &x[k]);
     loop {
-        let wk = WorldFeatures::new(p.type_of(k), &x[k]);
         let nk = PartNoise {
             cov: covariance(&info),
         };
@@ -388,6 +389,7 @@ pub(super) fn enter_part(
         }
         classes.add(r);
         x[k] = xs[k];
+        wk = WorldFeatures::new(p.type_of(k), &x[k]);
         // Part k moved: every candidate's errors are worked out again.
         for (_, e) in &mut open {
             *e = None;
