@@ -217,6 +217,21 @@ pub fn pair_abs_cos(wa: &WorldFeatures, wb: &WorldFeatures, pair: FeaturePair) -
     fa.dir.dot(&fb.dir).abs()
 }
 
+/// The pair's offset: the mean distance of each feature's centroid from the other's
+/// plane (planes) or line (axes), mm.
+pub fn pair_offset(wa: &WorldFeatures, wb: &WorldFeatures, pair: FeaturePair) -> f64 {
+    let (fa, fb) = (wa.get(pair.kind, pair.fa), wb.get(pair.kind, pair.fb));
+    match pair.kind {
+        RelationKind::Coplanar => {
+            0.5 * (fb.dir.dot(&(fa.centroid - fb.point)).abs()
+                + fa.dir.dot(&(fb.centroid - fa.point)).abs())
+        }
+        RelationKind::Colinear => {
+            0.5 * (perp_distance(&fa.centroid, fb) + perp_distance(&fb.centroid, fa))
+        }
+    }
+}
+
 pub fn pair_errors(wa: &WorldFeatures, wb: &WorldFeatures, pair: FeaturePair) -> PairErrors {
     pair_errors_at(wa, wb, pair, pair_angle(wa, wb, pair))
 }
@@ -230,15 +245,7 @@ pub fn pair_errors_at(
     angle: f64,
 ) -> PairErrors {
     let (fa, fb) = (wa.get(pair.kind, pair.fa), wb.get(pair.kind, pair.fb));
-    let offset = match pair.kind {
-        RelationKind::Coplanar => {
-            0.5 * (fb.dir.dot(&(fa.centroid - fb.point)).abs()
-                + fa.dir.dot(&(fb.centroid - fa.point)).abs())
-        }
-        RelationKind::Colinear => {
-            0.5 * (perp_distance(&fa.centroid, fb) + perp_distance(&fb.centroid, fa))
-        }
-    };
+    let offset = pair_offset(wa, wb, pair);
     let (e1, e2) = across(&fb.dir);
     let nb = if fa.dir.dot(&fb.dir) < 0.0 {
         -fb.dir

@@ -8,7 +8,7 @@ use super::problem::Problem;
 use super::refine::EXACT_MM;
 use super::sparse::IndexMap;
 use crate::geometry::{FeaturePair, Pose, RelationKind};
-use crate::graph::errors::{cos_surely_over, pair_abs_cos, pair_errors, WorldFeatures};
+use crate::graph::errors::{cos_surely_over, pair_abs_cos, pair_angle, pair_offset, WorldFeatures};
 use crate::graph::Candidate;
 
 fn find(parent: &mut [usize], i: usize) -> usize {
@@ -226,9 +226,11 @@ pub fn exact_relations(p: &Problem, x: &[Pose]) -> Vec<Candidate> {
                         if pair_abs_cos(&world[a], &world[b], pair) < not_parallel {
                             continue;
                         }
-                        let e = pair_errors(&world[a], &world[b], pair);
-                        // Cheap prefilter; the exact two-way test decides.
-                        if e.angle > 1e-5 || e.offset > 1e-3 {
+                        // Cheap prefilter, the offset before the arccosine; the exact
+                        // two-way test decides.
+                        if pair_offset(&world[a], &world[b], pair) > 1e-3
+                            || pair_angle(&world[a], &world[b], pair) > 1e-5
+                        {
                             continue;
                         }
                         let c = Candidate { a, b, pair };
