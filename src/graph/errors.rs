@@ -9,7 +9,7 @@ use crate::geometry::{FeaturePair, Pose, RelationKind};
 use nalgebra::{Matrix6, Point3, RowVector6, Vector3};
 
 mod gate;
-pub use gate::{angle_gate, cos_surely_over, GateNoise};
+pub use gate::{angle_gate, cos_surely_over, within_offset_gate, GateNoise};
 
 /// Model slack added to every predicted variance: what "exact" means for a relation.
 pub const SLACK_ANGLE_RAD: f64 = 1e-4;

@@ -153,12 +153,10 @@ impl Graph {
                     if errors::pair_abs_cos(wa, wb, pair) < cos_bound {
                         continue;
                     }
-                    let angle = errors::pair_angle(wa, wb, pair);
-                    if angle > bound {
+                    if errors::pair_angle(wa, wb, pair) > bound {
                         continue;
                     }
-                    let e = errors::pair_errors_at(wa, wb, pair, angle);
-                    if e.within_offset_gate((wa, &na), (wb, &nb), kind, ctx.gate_k) {
+                    if errors::within_offset_gate((wa, &na), (wb, &nb), pair, ctx.gate_k) {
                         self.candidates.push(Candidate { a, b, pair });
                     }
                 }

@@ -5,10 +5,10 @@
 //! runs for every pair of parts and must be cheap; what the gate lets through is judged in
 //! full by `PairErrors`.
 
-use super::{PairErrors, PartNoise, WorldFeatures};
+use super::{across, pair_offset, PartNoise, WorldFeatures};
 use super::{SLACK_ANGLE_RAD, SLACK_OFFSET_MM};
-use crate::geometry::{Pose, RelationKind};
-use nalgebra::Vector3;
+use crate::geometry::{FeaturePair, Pose, RelationKind};
+use nalgebra::{Point3, Vector3};
 
 /// The cosine under which a pair's angle is surely above `bound` (rad): most feature
 /// pairs of a scene are not even parallel, and the cosine of their directions tells so
@@ -50,33 +50,42 @@ impl GateNoise {
         self.t2 + self.r2 * lever.cross(d).norm_squared()
     }
 
-    fn offset_variance(&self, pose: &Pose, e: &PairErrors, kind: RelationKind) -> f64 {
-        let lever = e.mid - pose.translation.vector;
+    /// For a feature pair at `mid` whose line runs along `dir`: along it for planes (their
+    /// normal), across it both ways for axes, as `PairErrors` measures the offset.
+    fn offset_variance(
+        &self,
+        pose: &Pose,
+        mid: &Point3<f64>,
+        dir: &Vector3<f64>,
+        kind: RelationKind,
+    ) -> f64 {
+        let lever = mid - pose.translation.vector;
         match kind {
-            RelationKind::Coplanar => self.along(&lever.coords, &e.dir),
+            RelationKind::Coplanar => self.along(&lever.coords, dir),
             RelationKind::Colinear => {
-                let (e1, e2) = e.across;
+                let (e1, e2) = across(dir);
                 0.5 * (self.along(&lever.coords, &e1) + self.along(&lever.coords, &e2))
             }
         }
     }
 }
 
-impl PairErrors {
-    /// The offset half of the gate (`angle_gate` is the other): within k of its
-    /// predicted deviation. Each part as its features and its noise.
-    pub fn within_offset_gate(
-        &self,
-        (wa, na): (&WorldFeatures, &GateNoise),
-        (wb, nb): (&WorldFeatures, &GateNoise),
-        kind: RelationKind,
-        k: f64,
-    ) -> bool {
-        let vo = na.offset_variance(&wa.pose, self, kind)
-            + nb.offset_variance(&wb.pose, self, kind)
-            + SLACK_OFFSET_MM.powi(2);
-        self.offset <= k * vo.sqrt()
-    }
+/// The offset half of the gate (`angle_gate` is the other): the pair's offset
+/// (`pair_offset`) within k of its predicted deviation. Each part as its features and its
+/// noise. Only the offset is formed, not the rest of the pair's errors: most pairs that
+/// pass the angle fail here.
+pub fn within_offset_gate(
+    (wa, na): (&WorldFeatures, &GateNoise),
+    (wb, nb): (&WorldFeatures, &GateNoise),
+    pair: FeaturePair,
+    k: f64,
+) -> bool {
+    let (fa, fb) = (wa.get(pair.kind, pair.fa), wb.get(pair.kind, pair.fb));
+    let mid = Point3::from((fa.centroid.coords + fb.centroid.coords) * 0.5);
+    let vo = na.offset_variance(&wa.pose, &mid, &fb.dir, pair.kind)
+        + nb.offset_variance(&wb.pose, &mid, &fb.dir, pair.kind)
+        + SLACK_OFFSET_MM.powi(2);
+    pair_offset(wa, wb, pair) <= k * vo.sqrt()
 }
 
 /// The largest angle (rad) the gate lets through between a feature of part a and one of
