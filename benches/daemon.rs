@@ -116,8 +116,6 @@ fn run_scenario(
 
 fn main() {
     let quick = std::env::args().any(|a| a == "quick");
-    // As the daemon's binary keeps its heap.
-    teachcell::heap::keep_freed_memory();
     let text = std::fs::read_to_string("config/classifier.json").expect("config/classifier.json");
     let classifier = Classifier::from_json(&text, "config/classifier.json").expect("classifier");
     let cat = Arc::new(parse_catalog(include_str!("../config/parts.toml"), "parts.toml").unwrap());

@@ -3,9 +3,7 @@
 //! case. Medians over repeated runs on one core, and the slowest run; the figures go to
 //! docs/results.md.
 //!
-//! `cargo bench --bench solve -- quick` runs fewer repetitions; `-- default-heap` leaves
-//! the allocator as glibc sets it, where otherwise it keeps freed memory as the daemon does
-//! (`teachcell::heap`).
+//! `cargo bench --bench solve -- quick` runs fewer repetitions.
 
 use std::time::Instant;
 use teachcell::catalog::parse_catalog;
@@ -95,9 +93,6 @@ fn incremental(cat: &teachcell::catalog::Catalog, quick: bool) {
 fn main() {
     let quick = std::env::args().any(|a| a == "quick");
     let reps = if quick { 1 } else { 5 };
-    if !std::env::args().any(|a| a == "default-heap") {
-        teachcell::heap::keep_freed_memory();
-    }
     let cat = parse_catalog(include_str!("../config/parts.toml"), "config/parts.toml").unwrap();
     println!(
         "{:<18} {:>6} {:>12} {:>10} {:>8} {:>14}",

@@ -1,7 +1,6 @@
 //! Development aid: one AG solve of a random assembly, for profiling
-//! (usage: profile_random N SEED [REPS [default-heap]]); the compatibility cache is warmed
-//! by a first solve, as the bench does, and the next REPS (default 1) are timed. The heap
-//! keeps freed memory as the daemon's does, unless `default-heap` is given.
+//! (usage: profile_random N SEED [REPS]); the compatibility cache is warmed by a first solve,
+//! as the bench does, and the next REPS (default 1) are timed.
 use teachcell::catalog::parse_catalog;
 use teachcell::eval::{noise::observe, tasks::random_assembly};
 use teachcell::graph::CompatCache;
@@ -9,9 +8,6 @@ use teachcell::infer::{run, Method, Options, Prior, Problem};
 fn main() {
     let a: Vec<String> = std::env::args().collect();
     let (n, seed): (usize, u64) = (a[1].parse().unwrap(), a[2].parse().unwrap());
-    if a.get(4).is_none_or(|h| h != "default-heap") {
-        teachcell::heap::keep_freed_memory();
-    }
     let cat = parse_catalog(
         &std::fs::read_to_string("config/parts.toml").unwrap(),
         "parts",

@@ -13,7 +13,6 @@ pub mod eval;
 pub mod frames;
 pub mod geometry;
 pub mod graph;
-pub mod heap;
 pub mod infer;
 pub mod plan;
 pub mod rapid;

@@ -302,7 +302,6 @@ fn load_scenario(path: &Path) -> anyhow::Result<teachcell::camsim::Scenario> {
 mod cli_vision;
 
 fn main() -> ExitCode {
-    teachcell::heap::keep_freed_memory();
     let cli = Cli::parse();
     match run(cli) {
         Ok(()) => ExitCode::SUCCESS,
