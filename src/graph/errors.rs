@@ -232,18 +232,9 @@ pub fn pair_offset(wa: &WorldFeatures, wb: &WorldFeatures, pair: FeaturePair) ->
     }
 }
 
+/// The pair's errors in full: its angle and offset, and their vectors across the line.
 pub fn pair_errors(wa: &WorldFeatures, wb: &WorldFeatures, pair: FeaturePair) -> PairErrors {
-    pair_errors_at(wa, wb, pair, pair_angle(wa, wb, pair))
-}
-
-/// `pair_errors` for a pair whose `pair_angle` is known: the graph's gate has taken it
-/// already, and an arccosine costs as much as the rest of the errors.
-pub fn pair_errors_at(
-    wa: &WorldFeatures,
-    wb: &WorldFeatures,
-    pair: FeaturePair,
-    angle: f64,
-) -> PairErrors {
+    let angle = pair_angle(wa, wb, pair);
     let (fa, fb) = (wa.get(pair.kind, pair.fa), wb.get(pair.kind, pair.fb));
     let offset = pair_offset(wa, wb, pair);
     let (e1, e2) = across(&fb.dir);
