@@ -9,7 +9,7 @@ use std::process::{Child, Command, Stdio};
 
 use super::cdp::{base64_decode, Browser, Cdp};
 use super::common::{daemon_command, free_port};
-use super::{chromium, wait_for, WAIT};
+use super::{chromium, wait_for, within_wait, WAIT};
 
 const BIN: &str = env!("CARGO_BIN_EXE_teachcell");
 
@@ -178,13 +178,34 @@ fn the_daemons_live_view_in_chromium_follows_camera_plan_and_controller() {
         while sim.has_next() && sim.time_ms(sim.frame_index()) < t_ms {
             let len = sim.payload_len();
             publisher.publish(len, |buf| sim.render_next(buf)).unwrap();
+            // In lock-step, as a stepped camera runs: the daemon takes each frame before the
+            // next is sent. Sent faster than a slow machine's daemon takes them, frames were
+            // overwritten in its queue and a part could go unseen.
+            assert!(
+                publisher.wait_consumed(WAIT),
+                "the daemon did not take frame {} within {WAIT:?}",
+                sim.frame_index() - 1
+            );
         }
     };
     // Every part but the last, each to the end of its still time.
     publish_until(lead_in + (n_parts - 1) as f64 * per_part);
-    wait_for("the camera's first parts in the daemon", || {
-        (part_ids(&sock).len() == n_parts - 1).then_some(())
-    });
+    // Said in full if it fails: which parts the daemon has, what its camera counted, its log.
+    let daemon_state = || {
+        let st = ctl(&sock, serde_json::json!({"cmd": "status"}));
+        format!(
+            "parts {:?}, frames {}\n{}",
+            part_ids(&sock),
+            st["status"]["frames"],
+            daemon_log()
+        )
+    };
+    assert!(
+        within_wait(|| part_ids(&sock).len() == n_parts - 1),
+        "timed out waiting for the camera's first {} parts in the daemon: {}",
+        n_parts - 1,
+        daemon_state()
+    );
     let url = format!("http://127.0.0.1:{live_port}/");
     let browser = Browser::launch(&exe, &url);
     let mut page = browser.page(&url);
@@ -241,9 +262,17 @@ fn the_daemons_live_view_in_chromium_follows_camera_plan_and_controller() {
 
     // The last part: the same page shows it, and the frame and AOC it was seen in.
     publish_until(f64::INFINITY);
-    wait_for("the last part in the daemon", || {
-        (part_ids(&sock).len() == n_parts).then_some(())
-    });
+    assert!(
+        within_wait(|| part_ids(&sock).len() == n_parts),
+        "timed out waiting for the last part in the daemon: {}",
+        daemon_state()
+    );
+    let frames = &ctl(&sock, serde_json::json!({"cmd": "status"}))["status"]["frames"];
+    assert_eq!(
+        (frames["lost"].as_u64(), frames["dropped"].as_u64()),
+        (Some(0), Some(0)),
+        "in lock-step the daemon takes every frame: {frames}"
+    );
     let ids = part_ids(&sock);
     wait_for("the added part on the page", || shows_all(&mut page, &ids));
     wait_for("the new frame's AOC", || {
