@@ -18,7 +18,7 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc as std_mpsc;
 use std::sync::Arc;
-use std::time::{Duration, SystemTime, UNIX_EPOCH};
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use tokio::sync::mpsc;
 
@@ -157,6 +157,7 @@ pub fn spawn(
                 let _ = tx.blocking_send(CameraEvent::Failed(p));
             }
             let mut last_report = FrameCounters::default();
+            let mut reported_at = Instant::now();
             while !stop.load(Ordering::Relaxed) {
                 while let Ok(r) = restarts.try_recv() {
                     let (f, problem) = setup.start(&r);
@@ -225,10 +226,16 @@ pub fn spawn(
                         )));
                     }
                 }
+                // Faults at once; received frames every 30, or a second after the last report,
+                // so that the status is current without a message per frame.
                 let c = sub.counters();
-                if c.received != last_report.received && c.received % 30 == 0
-                    || c.dropped != last_report.dropped
+                let faults_moved = (c.dropped, c.lost, c.restarts)
+                    != (last_report.dropped, last_report.lost, last_report.restarts);
+                if faults_moved
+                    || c.received >= last_report.received + 30
+                    || (c != last_report && reported_at.elapsed() >= Duration::from_secs(1))
                 {
+                    reported_at = Instant::now();
                     last_report = c;
                     let _ = tx.try_send(CameraEvent::Counters(c));
                 }

@@ -56,6 +56,22 @@ fn camera_frames_become_parts_and_every_signal_arrives_while_iceoryx2_ports_are_
     assert!(st["frames"]["camera"] == true);
     assert!(!st["relations"].as_array().unwrap().is_empty());
     let _ = cam.wait();
+    // The status counts every frame of the demonstration once the camera has stopped.
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let scenario =
+        teachcell::camsim::Scenario::load(&root.join("tests/data/scenarios/t3_bolted_stick.toml"))
+            .unwrap();
+    let sent = teachcell::camsim::CamSim::new(scenario, false).frames_per_pass();
+    d.wait_for(
+        || d.status()["frames"]["received"] == sent,
+        "the status's count of the frames sent",
+    );
+    let frames = &d.status()["frames"];
+    assert_eq!(
+        (frames["lost"].as_u64(), frames["dropped"].as_u64()),
+        (Some(0), Some(0)),
+        "{frames}"
+    );
 
     // The subscriber and its WaitSet are open: every signal still reaches the daemon.
     let demo = st["demo"].clone();
