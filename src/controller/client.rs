@@ -241,14 +241,7 @@ impl Client {
                 Err(e) => return Err(e),
             }
         }
-        Err(match last.expect("at least one attempt") {
-            ClientError::Unreachable { addr, last, .. } => ClientError::Unreachable {
-                addr,
-                attempts,
-                last,
-            },
-            e => e,
-        })
+        Err(gave_up(last, attempts))
     }
 
     async fn read(
@@ -419,14 +412,7 @@ impl Client {
                 Err(e) => return Err(e),
             }
         }
-        Err(match last.expect("at least one attempt") {
-            ClientError::Unreachable { addr, last, .. } => ClientError::Unreachable {
-                addr,
-                attempts,
-                last,
-            },
-            e => e,
-        })
+        Err(gave_up(last, attempts))
     }
 
     /// BEGIN, CHUNKs, COMMIT, LOADED.
@@ -539,5 +525,18 @@ impl Client {
                 }
             }
         }
+    }
+}
+
+/// The error of the last of `attempts` retryable failures; an unreachable controller's
+/// says how many attempts were made.
+fn gave_up(last: Option<ClientError>, attempts: u32) -> ClientError {
+    match last.expect("at least one attempt") {
+        ClientError::Unreachable { addr, last, .. } => ClientError::Unreachable {
+            addr,
+            attempts,
+            last,
+        },
+        e => e,
     }
 }

@@ -16,6 +16,8 @@ use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
+use iceoryx2::service::port_factory::event::PortFactory as EventFactory;
+use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 /// The longest a subscriber waits on the event service before it drains anyway.
@@ -76,6 +78,40 @@ fn now_ns() -> u64 {
         .unwrap_or(0)
 }
 
+/// A camera's two services, publish-subscribe for the frames and event for their
+/// notifications, on a node of this process; both sides open them alike.
+struct Services {
+    name: String,
+    node: Node<ipc::Service>,
+    pubsub: PubSubFactory<ipc::Service, [u8], FrameHeader>,
+    event: EventFactory<ipc::Service>,
+}
+
+impl Services {
+    fn open(camera: &str) -> Result<Self, TransportError> {
+        let name = service_name(camera);
+        let node = node(&name)?;
+        let sname = ServiceName::new(&name).map_err(err("service name", &name))?;
+        let pubsub = node
+            .service_builder(&sname)
+            .publish_subscribe::<[u8]>()
+            .user_header::<FrameHeader>()
+            .open_or_create()
+            .map_err(err("publish-subscribe service", &name))?;
+        let event = node
+            .service_builder(&sname)
+            .event()
+            .open_or_create()
+            .map_err(err("event service", &name))?;
+        Ok(Services {
+            name,
+            node,
+            pubsub,
+            event,
+        })
+    }
+}
+
 /// A camera's side of the contract.
 pub struct FramePublisher {
     publisher: Publisher<ipc::Service, [u8], FrameHeader>,
@@ -91,26 +127,18 @@ impl FramePublisher {
     /// Opens (or creates) the camera's services; `max_len` is the largest payload it will
     /// ever send, fixed here (static allocation).
     pub fn open(camera: &str, max_len: usize) -> Result<Self, TransportError> {
-        let name = service_name(camera);
-        let node = node(&name)?;
-        let sname = ServiceName::new(&name).map_err(err("service name", &name))?;
-        let pubsub = node
-            .service_builder(&sname)
-            .publish_subscribe::<[u8]>()
-            .user_header::<FrameHeader>()
-            .open_or_create()
-            .map_err(err("publish-subscribe service", &name))?;
+        let Services {
+            name,
+            node,
+            pubsub,
+            event,
+        } = Services::open(camera)?;
         let publisher = pubsub
             .publisher_builder()
             .initial_max_slice_len(max_len)
             .allocation_strategy(AllocationStrategy::Static)
             .create()
             .map_err(err("publisher", &name))?;
-        let event = node
-            .service_builder(&sname)
-            .event()
-            .open_or_create()
-            .map_err(err("event service", &name))?;
         let notifier = event
             .notifier_builder()
             .create()
@@ -200,25 +228,17 @@ pub struct FrameSubscriber {
 impl FrameSubscriber {
     /// Opens (or creates) the camera's services; works whether or not a publisher exists yet.
     pub fn open(camera: &str) -> Result<Self, TransportError> {
-        let name = service_name(camera);
         cleanup_dead_nodes();
-        let node = node(&name)?;
-        let sname = ServiceName::new(&name).map_err(err("service name", &name))?;
-        let pubsub = node
-            .service_builder(&sname)
-            .publish_subscribe::<[u8]>()
-            .user_header::<FrameHeader>()
-            .open_or_create()
-            .map_err(err("publish-subscribe service", &name))?;
+        let Services {
+            name,
+            node,
+            pubsub,
+            event,
+        } = Services::open(camera)?;
         let subscriber = pubsub
             .subscriber_builder()
             .create()
             .map_err(err("subscriber", &name))?;
-        let event = node
-            .service_builder(&sname)
-            .event()
-            .open_or_create()
-            .map_err(err("event service", &name))?;
         let listener = event
             .listener_builder()
             .create()
