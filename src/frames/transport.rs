@@ -127,33 +127,32 @@ impl FramePublisher {
     /// Opens (or creates) the camera's services; `max_len` is the largest payload it will
     /// ever send, fixed here (static allocation).
     pub fn open(camera: &str, max_len: usize) -> Result<Self, TransportError> {
-        let Services {
-            name,
-            node,
-            pubsub,
-            event,
-        } = Services::open(camera)?;
-        let publisher = pubsub
+        let svc = Services::open(camera)?;
+        let name = &svc.name;
+        let publisher = svc
+            .pubsub
             .publisher_builder()
             .initial_max_slice_len(max_len)
             .allocation_strategy(AllocationStrategy::Static)
             .create()
-            .map_err(err("publisher", &name))?;
-        let notifier = event
+            .map_err(err("publisher", name))?;
+        let notifier = svc
+            .event
             .notifier_builder()
             .create()
-            .map_err(err("notifier", &name))?;
-        let consumed = event
+            .map_err(err("notifier", name))?;
+        let consumed = svc
+            .event
             .listener_builder()
             .create()
-            .map_err(err("listener", &name))?;
+            .map_err(err("listener", name))?;
         Ok(FramePublisher {
             publisher,
             notifier,
             consumed,
             max_len,
-            service: name,
-            _node: node,
+            service: svc.name,
+            _node: svc.node,
         })
     }
 
@@ -229,38 +228,37 @@ impl FrameSubscriber {
     /// Opens (or creates) the camera's services; works whether or not a publisher exists yet.
     pub fn open(camera: &str) -> Result<Self, TransportError> {
         cleanup_dead_nodes();
-        let Services {
-            name,
-            node,
-            pubsub,
-            event,
-        } = Services::open(camera)?;
-        let subscriber = pubsub
+        let svc = Services::open(camera)?;
+        let name = &svc.name;
+        let subscriber = svc
+            .pubsub
             .subscriber_builder()
             .create()
-            .map_err(err("subscriber", &name))?;
-        let listener = event
+            .map_err(err("subscriber", name))?;
+        let listener = svc
+            .event
             .listener_builder()
             .create()
-            .map_err(err("listener", &name))?;
-        let consumed = event
+            .map_err(err("listener", name))?;
+        let consumed = svc
+            .event
             .notifier_builder()
             .create()
-            .map_err(err("notifier", &name))?;
+            .map_err(err("notifier", name))?;
         let waitset = WaitSetBuilder::new()
             .signal_handling_mode(SignalHandlingMode::Disabled)
             .create::<ipc::Service>()
-            .map_err(err("waitset", &name))?;
+            .map_err(err("waitset", name))?;
         Ok(FrameSubscriber {
             subscriber,
             listener,
             consumed,
             waitset,
             gate: FrameGate::new(),
-            service: name,
+            service: svc.name,
             last_frame: Instant::now(),
             last_cleanup: Instant::now(),
-            node,
+            node: svc.node,
         })
     }
 
