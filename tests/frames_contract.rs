@@ -112,6 +112,44 @@ fn seq_gaps_count_as_lost_and_a_seq_going_back_is_a_restart() {
     assert_eq!(gate.counters.received, 7);
 }
 
+/// The warnings logged in this test binary (a frame gate logs through the `log` facade).
+struct Captured(std::sync::Mutex<Vec<String>>);
+
+impl log::Log for Captured {
+    fn enabled(&self, m: &log::Metadata) -> bool {
+        m.level() <= log::Level::Warn
+    }
+    fn log(&self, r: &log::Record) {
+        if self.enabled(r.metadata()) {
+            self.0.lock().unwrap().push(r.args().to_string());
+        }
+    }
+    fn flush(&self) {}
+}
+
+static CAPTURED: Captured = Captured(std::sync::Mutex::new(Vec::new()));
+
+#[test]
+fn lost_frames_are_logged_not_only_counted() {
+    if log::set_logger(&CAPTURED).is_ok() {
+        log::set_max_level(log::LevelFilter::Warn);
+    }
+    let mut gate = FrameGate::new();
+    // seq 7_000_001.. so that no other test's lines could be taken for these.
+    for seq in [7_000_001, 7_000_002, 7_000_005] {
+        let (h, p) = good(seq, false);
+        assert!(gate.admit(&h, &p, 0).is_some());
+    }
+    let lines = CAPTURED.0.lock().unwrap().clone();
+    let ours: Vec<_> = lines.iter().filter(|l| l.contains("7000003")).collect();
+    assert_eq!(ours.len(), 1, "{lines:?}");
+    assert!(
+        ours[0].contains("frames seq 7000003..=7000004 lost (2 so far)"),
+        "{}",
+        ours[0]
+    );
+}
+
 proptest! {
     #[test]
     fn no_header_or_payload_garbage_panics_the_validator(

@@ -215,6 +215,8 @@ pub struct FrameGate {
     pub counters: FrameCounters,
     last_seq: Option<u64>,
     log: RateLimitedLog,
+    /// Gaps apart from faults, so that a run of one does not hold back lines of the other.
+    gap_log: RateLimitedLog,
 }
 
 impl FrameGate {
@@ -249,11 +251,28 @@ impl FrameGate {
             }
             Ok(view) => {
                 match self.last_seq {
-                    Some(last) if header.seq > last => self.counters.lost += header.seq - last - 1,
+                    Some(last) if header.seq > last => {
+                        let gap = header.seq - last - 1;
+                        if gap > 0 {
+                            // Said, not only counted: a subscriber that falls behind its
+                            // camera sees a thinned demonstration, and the operator should
+                            // know.
+                            self.counters.lost = self.counters.lost.saturating_add(gap);
+                            let lost = self.counters.lost;
+                            self.gap_log.warn(now_ns, || {
+                                format!(
+                                    "frames seq {}..={} lost ({lost} so far): the camera \
+                                     skipped them or this subscriber fell behind it",
+                                    last + 1,
+                                    header.seq - 1
+                                )
+                            });
+                        }
+                    }
                     Some(last) => {
                         // Equal or lower: the publisher started again from 0.
                         self.counters.restarts += 1;
-                        self.counters.lost += header.seq;
+                        self.counters.lost = self.counters.lost.saturating_add(header.seq);
                         self.log.warn(now_ns, || {
                             format!(
                                 "frame seq went back from {last} to {}: publisher restarted",
