@@ -192,11 +192,11 @@ fn the_daemons_live_view_in_chromium_follows_camera_plan_and_controller() {
     publish_until(lead_in + (n_parts - 1) as f64 * per_part);
     // Said in full if it fails: which parts the daemon has, what its camera counted, its log.
     let daemon_state = || {
-        let st = ctl(&sock, serde_json::json!({"cmd": "status"}));
+        let st = &ctl(&sock, serde_json::json!({"cmd": "status"}))["status"];
         format!(
-            "parts {:?}, frames {}\n{}",
-            part_ids(&sock),
-            st["status"]["frames"],
+            "parts {}, frames {}\n{}",
+            st["parts"],
+            st["frames"],
             daemon_log()
         )
     };
