@@ -32,13 +32,16 @@
 //! counts as `UNSUPPORTED_MM` of sinking, and its hypotheses are the candidates that would
 //! set a downward face of it on another part whose solid it can reach.
 
-use super::cem::{chosen, enter_part, relieve, settle, CemOutcome};
+use super::cem::{chosen, CemOutcome};
 use super::{finish_ag, Options, Outcome, Prior, Problem};
 use crate::geometry::solid::{part_solids, penetration, touching, Solid, CONTACT_MM};
 use crate::geometry::{Pose, RelationKind};
 use crate::graph::contact::{shaft_end_over_hole, shafts};
 use crate::graph::Candidate;
+use search::separate;
 use std::collections::HashMap;
+
+mod search;
 
 /// Deeper than this, two solids sink into each other (formats.md §1 counts 0.5 mm as
 /// contact; the rest allows for relative poses not fixed by any relation).
@@ -51,27 +54,11 @@ const UNSUPPORTED_MM: f64 = 4.0;
 const DOWN_COS: f64 = 0.5;
 const HORIZONTAL_SIN: f64 = 0.7;
 
-/// Pins a chain of hypotheses may hold (a washer stack 4 mm low needs the screw on the
-/// top washer and then the bottom washer on the slat, one after the other; kit2's slab
-/// seen on a ring with the ring and a standing block left floating needs three).
-const MAX_PINS: usize = 3;
-/// Hypotheses weighed per sinking pair, the colinear ones first.
-const PER_PAIR: usize = 2;
-/// Sinking pairs whose hypotheses are weighed, the deepest first.
-const PAIRS: usize = 3;
 /// The search mends a few local faults; an answer with more (a large scene gone wrong in
 /// many places) is returned as it is: weighing hypotheses for each would cost seconds.
 const MAX_FAULTS: usize = 6;
-/// Hypotheses weighed per answer at most (16 cut the third pin's chains short at N4).
-const MAX_TRIALS: usize = 32;
-/// Answers carried from one pin to the next.
-const BEAM: usize = 3;
 /// An answer must sink less than the one it replaces by this much in all, mm.
 const BETTER_MM: f64 = 0.5;
-/// χ² of 6 degrees of freedom at 1 − 1e-4: an answer that takes any part further than
-/// this from its observation (and further than the first answer had it) explains the
-/// solids away at the observations' expense.
-const OBS_GATE: f64 = 27.86;
 
 /// A pair of parts whose solids sink into each other, and the depth, mm.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -81,9 +68,6 @@ pub struct Sink {
     pub depth: f64,
 }
 
-/// Every pair of parts whose solids, at poses `x` with relations `rels` holding, overlap
-/// deeper than `SINK_MM`; a shaft is not checked against a part whose hole it holds
-/// colinear.
 /// Part i's solids at its pose in `x`.
 fn placed_solids(p: &Problem, x: &[Pose], i: usize) -> Vec<Solid> {
     part_solids(p.type_of(i))
@@ -95,6 +79,9 @@ fn placed_solids(p: &Problem, x: &[Pose], i: usize) -> Vec<Solid> {
         .collect()
 }
 
+/// Every pair of parts whose solids, at poses `x` with relations `rels` holding, overlap
+/// deeper than `SINK_MM`; a shaft is not checked against a part whose hole it holds
+/// colinear.
 pub fn sinking(p: &Problem, x: &[Pose], rels: &[Candidate]) -> Vec<Sink> {
     let solids: Vec<Vec<Solid>> = (0..p.n()).map(|i| placed_solids(p, x, i)).collect();
     let reach: Vec<f64> = (0..p.n())
@@ -393,208 +380,4 @@ pub(super) fn finish_separated(
         }
     }
     kept.out.expect("refined")
-}
-
-/// The search for an answer whose solids neither sink into each other nor float (module
-/// doc): a beam over chains of up to `MAX_PINS` hypotheses, at most `MAX_TRIALS` of them.
-/// The refined answer that beats `root`, if one does, with its CEM state.
-pub(super) fn separate(p: &Problem, root: &Answer, prior: Prior, opts: &Options) -> Option<Answer> {
-    if !opts.solids || !root.mendable() {
-        return None;
-    }
-    let mut best: Option<Answer> = None;
-    // A hypothesis is its pinned candidates and the part that entered again.
-    let mut tried: Vec<(Vec<usize>, usize)> = Vec::new();
-    let mut frontier = vec![root.clone()];
-    'pins: for _ in 0..MAX_PINS {
-        let mut next: Vec<Answer> = Vec::new();
-        for node in &frontier {
-            for (c, k) in moves(p, node) {
-                let mut s = node
-                    .state
-                    .clone()
-                    .expect("searched answers keep their state");
-                s.pinned[c] = true;
-                s.banned[c] = false;
-                let pins: Vec<usize> = (0..s.pinned.len()).filter(|&d| s.pinned[d]).collect();
-                if tried.contains(&(pins.clone(), k)) {
-                    continue;
-                }
-                if tried.len() == MAX_TRIALS {
-                    break 'pins;
-                }
-                tried.push((pins, k));
-                reenter(p, &mut s, k, c, prior, opts);
-                settle(p, &mut s, prior, opts);
-                let a = Answer::unrefined(p, s, opts);
-                let far = (0..p.n()).any(|i| {
-                    let chi2 = |x: &[Pose]| p.obs_residual(i, &x[i]).0.norm_squared();
-                    p.var[i].is_some()
-                        && chi2(&a.poses) > OBS_GATE
-                        && chi2(&a.poses) > chi2(&root.poses)
-                });
-                if !a.state.as_ref().is_some_and(|s| s.settled) || far {
-                    continue;
-                }
-                if a.depth < root.depth - BETTER_MM
-                    && best.as_ref().is_none_or(|b| a.better_than(b))
-                {
-                    best = Some(a.clone());
-                }
-                if !a.sound() && a.depth <= node.depth + BETTER_MM {
-                    next.push(a);
-                }
-            }
-        }
-        if best.as_ref().is_some_and(|b| b.sound()) {
-            break;
-        }
-        next.sort_by(|x, y| {
-            (x.depth, x.cost)
-                .partial_cmp(&(y.depth, y.cost))
-                .expect("finite")
-        });
-        next.truncate(BEAM);
-        frontier = next;
-    }
-    let b = best?;
-    let r = Answer::refined(
-        p,
-        b.state.as_ref().expect("a hypothesis keeps its state"),
-        opts,
-    );
-    let converged = r.out.as_ref().is_some_and(|o| o.converged);
-    // Kept, so that the search can start again from it.
-    let r = Answer {
-        state: b.state,
-        ..r
-    };
-    (converged && r.depth < root.depth - BETTER_MM).then_some(r)
-}
-
-/// Part `k` enters again with candidate `c` taken first: its other relations are dropped
-/// and decided anew around `c`, the rest of the scene held, as it was when it entered.
-fn reenter(p: &Problem, s: &mut CemOutcome, k: usize, c: usize, prior: Prior, opts: &Options) {
-    for &d in s.graph.of_part(k) {
-        if !s.pinned[d] {
-            s.on[d] = false;
-        }
-    }
-    s.on[c] = false;
-    s.poses[k] = p.obs[k];
-    s.noise.fill(None);
-    let active = vec![true; p.n()];
-    enter_part(
-        p,
-        &s.graph,
-        &mut s.poses,
-        &mut s.on,
-        &s.banned,
-        &mut s.noise,
-        &active,
-        k,
-        Some(c),
-        prior,
-        opts,
-    );
-    s.noise.fill(None);
-    relieve(p, s, &active, k, opts);
-}
-
-/// Each hypothesis with the part that enters again: for a sink, either part (the later
-/// one first); for a floating part, that part.
-fn moves(p: &Problem, node: &Answer) -> Vec<(usize, usize)> {
-    let Some(state) = node.state.as_ref() else {
-        return Vec::new();
-    };
-    let mut out = Vec::new();
-    for c in hypotheses(p, node, state) {
-        let cand = state.graph.candidates[c];
-        let (a, b) = (cand.a.min(cand.b), cand.a.max(cand.b));
-        for k in [b, a] {
-            let floats = node.floating.contains(&a) || node.floating.contains(&b);
-            if p.var[k].is_some() && (!floats || node.floating.contains(&k)) {
-                out.push((c, k));
-            }
-        }
-    }
-    out
-}
-
-/// The candidates between each of the deepest sinking pairs that are not chosen, colinear
-/// first (a shaft put through the hole it passes beside), the nearest to holding first;
-/// then for each floating part the candidates that would set a downward face of it on
-/// another part, the nearest to holding first.
-fn hypotheses(p: &Problem, node: &Answer, s: &CemOutcome) -> Vec<usize> {
-    let open = |c: usize| !s.on[c] && !s.pinned[c] && s.graph.plausible[c];
-    let mut deepest: Vec<&Sink> = node.sinks.iter().collect();
-    deepest.sort_by(|x, y| y.depth.total_cmp(&x.depth));
-    let mut out = Vec::new();
-    for sink in deepest.into_iter().take(PAIRS) {
-        let mut hs: Vec<usize> = s
-            .graph
-            .of_part(sink.a)
-            .iter()
-            .copied()
-            .filter(|&c| {
-                let cand = &s.graph.candidates[c];
-                (cand.a == sink.b || cand.b == sink.b) && open(c)
-            })
-            .collect();
-        hs.sort_by(|&c, &d| {
-            let key = |c: usize| {
-                let cand = &s.graph.candidates[c];
-                (
-                    cand.kind() != RelationKind::Colinear,
-                    p.relation_residual(cand, &node.poses),
-                )
-            };
-            key(c).partial_cmp(&key(d)).expect("finite")
-        });
-        hs.truncate(PER_PAIR);
-        out.extend(hs);
-    }
-    let x = &node.poses;
-    for &i in node.floating.iter().take(PAIRS) {
-        let mut hs: Vec<(usize, f64)> = s
-            .graph
-            .of_part(i)
-            .iter()
-            .copied()
-            .filter(|&c| {
-                let cand = &s.graph.candidates[c];
-                open(c)
-                    && cand.kind() == RelationKind::Coplanar
-                    && if cand.a == i {
-                        rests_on(p, x, cand.a, cand.pair.fa, cand.b, cand.pair.fb)
-                    } else {
-                        rests_on(p, x, cand.b, cand.pair.fb, cand.a, cand.pair.fa)
-                    }
-            })
-            .map(|c| (c, p.relation_residual(&s.graph.candidates[c], x)))
-            .collect();
-        // Set on the other's face, the part moves about the residual along its normal:
-        // a partner its solids do not come within that of (a cube's top level with the
-        // floating cube's bottom across the plate) cannot hold it up, however near the
-        // planes are. t9 at N3 (seed 7200) had its cube 8 mm above the one it sits on,
-        // and the hypotheses, nearest plane first, were two other cubes' tops in the same
-        // plane on the far side of the plate.
-        let own = placed_solids(p, x, i);
-        hs.retain(|&(c, r)| {
-            let cand = &s.graph.candidates[c];
-            let j = if cand.a == i { cand.b } else { cand.a };
-            let theirs = placed_solids(p, x, j);
-            own.iter()
-                .any(|a| theirs.iter().any(|b| touching(a, b, r + SINK_MM)))
-        });
-        hs.sort_by(|a, b| a.1.total_cmp(&b.1));
-        out.extend(hs.into_iter().take(PER_PAIR).map(|(c, _)| c));
-    }
-    let mut seen = Vec::new();
-    out.retain(|c| {
-        let new = !seen.contains(c);
-        seen.push(*c);
-        new
-    });
-    out
 }
