@@ -59,7 +59,7 @@ pub fn m_step(
 }
 
 /// Steps after which `m_step_capped` may give up.
-const CAP_AFTER: usize = 2;
+const CAP_AFTER: usize = 1;
 const GIVE_UP_GAINS: f64 = 10.0;
 
 /// `m_step`, given up (its cost returned as it stands, above `cap`, and `x` where the
@@ -67,10 +67,11 @@ const GIVE_UP_GAINS: f64 = 10.0;
 /// even if it fell `GIVE_UP_GAINS` times as far again as it did in the last step. The
 /// consistency repair weighs dozens of leave-one-out fits to keep only the cheapest; from
 /// a strained start most of them end orders of magnitude above the best, and their cost
-/// has fallen to within a fraction of a percent of its end in the first step or two (the
-/// relations' sample residuals are nearly linear in the poses). A fit that is still
-/// falling fast is not given up: one 105 after two steps from 10⁵, against a best of
-/// 34, ended at 25.
+/// has fallen to within a fraction of a percent of its end in the first step (the
+/// relations' sample residuals are nearly linear in the poses), so one step tells: a
+/// second only doubled the factorisations of the fits given up, and changed no answer
+/// of `eval paper`, `eval kit2` or `collide_check`. A fit that is still falling fast is
+/// not given up: one 105 after two steps from 10⁵, against a best of 34, ended at 25.
 pub fn m_step_capped(
     p: &Problem,
     x: &mut Vec<Pose>,
