@@ -6,7 +6,7 @@ use std::time::{Duration, Instant};
 use teachcell::camsim::{publish, CamSim};
 use teachcell::frames::FrameSubscriber;
 use teachcell::vision::classify::Classifier;
-use teachcell::vision::report::{format_report, format_summary, run_scenario};
+use teachcell::vision::report::{format_report, format_summary, run_thinned};
 use teachcell::vision::VisionConfig;
 
 pub fn camsim(
@@ -39,9 +39,15 @@ pub fn vision(
     depth: bool,
     classifier: &Path,
     quiet: bool,
+    keep_every: u64,
 ) -> anyhow::Result<()> {
     if paths.is_empty() {
         return Err(BadInput("--scenario: give at least one scenario file".into()).into());
+    }
+    if keep_every == 0 {
+        return Err(
+            BadInput("--keep-every: must be 1 or more (1 shows every frame)".into()).into(),
+        );
     }
     let text = read(classifier)?;
     let c = Classifier::from_json(&text, &classifier.display().to_string())
@@ -60,7 +66,7 @@ pub fn vision(
             ))
             .into());
         }
-        let r = run_scenario(sc, c.clone(), config);
+        let r = run_thinned(sc, c.clone(), config, keep_every);
         if !quiet {
             print!("{}", format_report(&p.display().to_string(), &r));
         }

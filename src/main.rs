@@ -180,6 +180,10 @@ enum Command {
         /// Only the summary, not every part.
         #[arg(long)]
         quiet: bool,
+        /// Show the front end one frame in N of those the camera renders (a subscriber
+        /// that falls behind its camera), to measure how thin a demonstration may get.
+        #[arg(long, default_value_t = 1)]
+        keep_every: u64,
     },
     /// Frame transport tools.
     Frames {
@@ -448,7 +452,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             depth,
             classifier,
             quiet,
-        } => cli_vision::vision(&scenario, depth, &classifier, quiet),
+            keep_every,
+        } => cli_vision::vision(&scenario, depth, &classifier, quiet, keep_every),
         Command::Frames {
             what: FramesCommand::Listen { camera, seconds },
         } => cli_vision::listen(&camera, seconds),

@@ -6,7 +6,7 @@ use std::path::Path;
 use teachcell::camsim::Scenario;
 use teachcell::catalog::parse_catalog;
 use teachcell::vision::classify::Classifier;
-use teachcell::vision::report::{run_scenario, ScenarioReport};
+use teachcell::vision::report::{run_scenario, run_thinned, ScenarioReport};
 use teachcell::vision::VisionConfig;
 
 fn classifier() -> Classifier {
@@ -43,6 +43,51 @@ fn check(scenario: &str, depth: bool, max_mm: f64, max_deg: f64) -> ScenarioRepo
 #[test]
 fn rgb_recognises_and_places_a_bolted_stick() {
     check("tests/data/scenarios/t3_bolted_stick.toml", false, 3.0, 3.0);
+}
+
+/// A subscriber that falls behind its camera sees fewer frames (its queue keeps the newest
+/// two). Shown one frame in eight, about 4 of each placement's 36 still frames, the front
+/// end (with depth, the default) still finds every part of t7 as well: its settled means
+/// average 2 or 3 frames instead of 12, and the depth threshold rises with their noise
+/// (with the fixed 2.5 mm, 2 spurious parts). One in 48, fewer than one frame per still
+/// stretch, it cannot settle on any, so the thinning is real (docs/results.md, "How thin a
+/// demonstration may get").
+#[test]
+fn a_demonstration_seen_one_frame_in_eight_loses_no_part() {
+    let path = "tests/data/scenarios/t7_real_task.toml";
+    let load = || Scenario::load(Path::new(path)).unwrap();
+    let every = run_scenario(load(), classifier(), VisionConfig::default());
+    let thin = run_thinned(load(), classifier(), VisionConfig::default(), 8);
+    assert_eq!(thin.frames, every.frames.div_ceil(8));
+    assert_eq!(thin.spurious, 0);
+    for (t, e) in thin.parts.iter().zip(&every.parts) {
+        assert_eq!(
+            t.recognised.as_deref(),
+            Some(t.true_type.as_str()),
+            "{}",
+            t.id
+        );
+        let ((tt, ta), (et, ea)) = (t.error.unwrap(), e.error.unwrap());
+        assert!(
+            tt <= et.max(3.0) && ta <= ea.max(3.0),
+            "{}: {tt} mm {ta} deg",
+            t.id
+        );
+    }
+    let starved = run_thinned(load(), classifier(), VisionConfig::default(), 48);
+    assert!(starved.parts.iter().all(|p| p.observation.is_none()));
+}
+
+#[test]
+fn keep_every_zero_is_refused_with_exit_status_2() {
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_teachcell"))
+        .args(["vision", "--keep-every", "0", "--scenario"])
+        .arg("tests/data/scenarios/t2_cube_tower.toml")
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("--keep-every"), "{err}");
 }
 
 #[test]

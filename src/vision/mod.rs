@@ -319,11 +319,30 @@ impl FrontEnd {
             .config
             .change_threshold
             .max(self.config.noise_factor * noise);
+        // Depth the same way: a mean of few frames (a subscriber that fell behind its
+        // camera settles on two or three) is noisier than the fixed threshold allows for.
+        let depths = reference.depth.as_ref().zip(now.depth.as_ref());
+        let depth_thr = depths.map_or(self.config.depth_change_mm, |(a, b)| {
+            let mut floor: Vec<f32> = (0..w * h)
+                .step_by(13)
+                .filter(|&i| a[i] > 0.0 && b[i] > 0.0)
+                .map(|i| (a[i] - b[i]).abs())
+                .collect();
+            let noise = if floor.is_empty() {
+                0.0
+            } else {
+                let mid = floor.len() / 2;
+                *floor.select_nth_unstable_by(mid, f32::total_cmp).1
+            };
+            self.config
+                .depth_change_mm
+                .max(self.config.noise_factor * noise)
+        });
         let mut mask = Mask::new(w, h);
         for i in 0..w * h {
             let mut changed = diff(i) > thr;
-            if let (Some(a), Some(b)) = (&reference.depth, &now.depth) {
-                if a[i] > 0.0 && b[i] > 0.0 && (a[i] - b[i]).abs() > self.config.depth_change_mm {
+            if let Some((a, b)) = depths {
+                if a[i] > 0.0 && b[i] > 0.0 && (a[i] - b[i]).abs() > depth_thr {
                     changed = true;
                 }
             }

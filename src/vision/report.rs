@@ -118,8 +118,22 @@ pub struct ScenarioReport {
 pub fn run_scenario(
     scenario: Scenario,
     classifier: Classifier,
-    mut config: VisionConfig,
+    config: VisionConfig,
 ) -> ScenarioReport {
+    run_thinned(scenario, classifier, config, 1)
+}
+
+/// `run_scenario` with the front end shown one frame in `keep_every` of those the camera
+/// renders: what a subscriber sees that takes one frame while the camera sends several
+/// (its queue keeps the newest two, the rest are overwritten), here at a steady rate.
+/// `keep_every` 0 is taken as 1.
+pub fn run_thinned(
+    scenario: Scenario,
+    classifier: Classifier,
+    mut config: VisionConfig,
+    keep_every: u64,
+) -> ScenarioReport {
+    let keep_every = keep_every.max(1);
     config.use_depth = config.use_depth && scenario.depth;
     let camera = scenario.camera.clone();
     let heights = fixed_heights(&camera, &scenario);
@@ -146,6 +160,9 @@ pub fn run_scenario(
     while sim.has_next() {
         let k = sim.frame_index();
         let header = sim.render_next(&mut buf);
+        if !k.is_multiple_of(keep_every) {
+            continue;
+        }
         let Ok(view) = validate(&header, &buf) else {
             continue;
         };
