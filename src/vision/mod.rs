@@ -294,12 +294,7 @@ impl FrontEnd {
                 (a > 60.0).then(|| b / a)
             })
             .collect();
-        let gain = if ratios.is_empty() {
-            1.0
-        } else {
-            let mid = ratios.len() / 2;
-            *ratios.select_nth_unstable_by(mid, f32::total_cmp).1
-        };
+        let gain = middle(&mut ratios).unwrap_or(1.0);
         let diff = |i: usize| -> f32 {
             (0..3)
                 .map(|c| (now.rgb[3 * i + c] - gain * reference.rgb[3 * i + c]).abs())
@@ -309,12 +304,7 @@ impl FrontEnd {
         // so the median difference over a sparse sample is noise. The threshold stays far
         // above it however many frames went into the means.
         let mut floor: Vec<f32> = (0..w * h).step_by(13).map(diff).collect();
-        let noise = if floor.is_empty() {
-            0.0
-        } else {
-            let mid = floor.len() / 2;
-            *floor.select_nth_unstable_by(mid, f32::total_cmp).1
-        };
+        let noise = middle(&mut floor).unwrap_or(0.0);
         let thr = self
             .config
             .change_threshold
@@ -328,12 +318,7 @@ impl FrontEnd {
                 .filter(|&i| a[i] > 0.0 && b[i] > 0.0)
                 .map(|i| (a[i] - b[i]).abs())
                 .collect();
-            let noise = if floor.is_empty() {
-                0.0
-            } else {
-                let mid = floor.len() / 2;
-                *floor.select_nth_unstable_by(mid, f32::total_cmp).1
-            };
+            let noise = middle(&mut floor).unwrap_or(0.0);
             self.config
                 .depth_change_mm
                 .max(self.config.noise_factor * noise)
@@ -563,4 +548,14 @@ impl FrontEnd {
         }
         Scene { parts }
     }
+}
+
+/// The middle value of `v` (the upper one of an even count), reordering it; None when
+/// empty.
+fn middle(v: &mut [f32]) -> Option<f32> {
+    if v.is_empty() {
+        return None;
+    }
+    let mid = v.len() / 2;
+    Some(*v.select_nth_unstable_by(mid, f32::total_cmp).1)
 }
