@@ -38,6 +38,33 @@ pub struct CemOutcome {
     pub(super) last_gains: Vec<Gain>,
 }
 
+impl CemOutcome {
+    /// `enter_part` on this state's own poses, relations and covariances.
+    pub(super) fn enter(
+        &mut self,
+        p: &Problem,
+        active: &[bool],
+        k: usize,
+        forced: Option<usize>,
+        prior: Prior,
+        opts: &Options,
+    ) {
+        enter_part(
+            p,
+            &self.graph,
+            &mut self.poses,
+            &mut self.on,
+            &self.banned,
+            &mut self.noise,
+            active,
+            k,
+            forced,
+            prior,
+            opts,
+        );
+    }
+}
+
 pub fn run(p: &Problem, opts: &Options, prior: Prior, cache: &mut CompatCache) -> CemOutcome {
     let noise = observation_noise(p);
     let graph = crate::graph::build(p.catalog, p.scene, &p.obs, &noise, opts.gate_k, cache);
@@ -78,19 +105,7 @@ pub fn admit(
     opts: &Options,
 ) {
     s.noise.resize(p.n(), None);
-    enter_part(
-        p,
-        &s.graph,
-        &mut s.poses,
-        &mut s.on,
-        &s.banned,
-        &mut s.noise,
-        active,
-        k,
-        None,
-        prior,
-        opts,
-    );
+    s.enter(p, active, k, None, prior, opts);
     // Part k moved and took relations. A partner's other relations and pose are as they
     // were, so its information only gains k's relations; summed after the ones it holds
     // (they come later in candidate order), it is what a fresh sum would give.

@@ -2,7 +2,7 @@
 //! part that enters again around it, followed in a beam over chains of pins, the refined
 //! answer that sinks least kept.
 
-use super::super::cem::{enter_part, relieve, settle, CemOutcome};
+use super::super::cem::{relieve, settle, CemOutcome};
 use super::{placed_solids, rests_on, Answer, Options, Prior, Problem, Sink, BETTER_MM, SINK_MM};
 use crate::geometry::solid::touching;
 use crate::geometry::{Pose, RelationKind};
@@ -113,19 +113,7 @@ fn reenter(p: &Problem, s: &mut CemOutcome, k: usize, c: usize, prior: Prior, op
     s.poses[k] = p.obs[k];
     s.noise.fill(None);
     let active = vec![true; p.n()];
-    enter_part(
-        p,
-        &s.graph,
-        &mut s.poses,
-        &mut s.on,
-        &s.banned,
-        &mut s.noise,
-        &active,
-        k,
-        Some(c),
-        prior,
-        opts,
-    );
+    s.enter(p, &active, k, Some(c), prior, opts);
     s.noise.fill(None);
     relieve(p, s, &active, k, opts);
 }
