@@ -16,6 +16,16 @@ fn classifier() -> Classifier {
 
 fn check(scenario: &str, depth: bool, max_mm: f64, max_deg: f64) -> ScenarioReport {
     let sc = Scenario::load(Path::new(scenario)).unwrap();
+    check_scenario(sc, scenario, depth, max_mm, max_deg)
+}
+
+fn check_scenario(
+    sc: Scenario,
+    scenario: &str,
+    depth: bool,
+    max_mm: f64,
+    max_deg: f64,
+) -> ScenarioReport {
     let config = VisionConfig {
         use_depth: depth,
         ..Default::default()
@@ -76,6 +86,24 @@ fn a_demonstration_seen_one_frame_in_eight_loses_no_part() {
     }
     let starved = run_thinned(load(), classifier(), VisionConfig::default(), 48);
     assert!(starved.parts.iter().all(|p| p.observation.is_none()));
+}
+
+/// A camera three times as noisy as the scenarios' (colour σ 6 levels): with the fixed
+/// motion threshold of 36 levels, a few of the grid's samples passed it in every frame, so
+/// the scene never settled and no part was seen. The threshold now rises with the median
+/// difference of the two frames compared; with depth, a change of depth is motion too —
+/// the colour threshold so risen missed the last frame of the hand leaving, and that frame
+/// in the settled mean made the screw's area of change twice its size and its colour
+/// unknown. Both modes, every part of r1 (the screw among them).
+#[test]
+fn a_camera_three_times_as_noisy_still_settles_and_sees_every_part() {
+    let path = "tests/data/scenarios/r1_odd_yaws.toml";
+    for depth in [false, true] {
+        let mut sc = Scenario::load(Path::new(path)).unwrap();
+        sc.noise.rgb_sigma = 6.0;
+        let r = check_scenario(sc, path, depth, 3.0, 3.0);
+        assert!(!r.parts.is_empty() && r.parts.iter().all(|p| p.observation.is_some()));
+    }
 }
 
 #[test]

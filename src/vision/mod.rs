@@ -28,8 +28,12 @@ use pose::{estimate_depth, estimate_rgb, orient_by_centroid, rest_poses, RestPos
 pub struct VisionConfig {
     /// The scene counts as settled after this long without motion, ms of frame time.
     pub settle_ms: f64,
-    /// A sample (every `grid_step` pixels) moves when its |ΔR|+|ΔG|+|ΔB| exceeds this...
+    /// A sample (every `grid_step` pixels) moves when its |ΔR|+|ΔG|+|ΔB| from the frame
+    /// after the last motion exceeds this, or `noise_factor` times the median of those
+    /// differences (the two frames' noise) when that is higher...
     pub motion_threshold: u32,
+    /// ...or its depth by more than this, mm (or `noise_factor` times the median)...
+    pub depth_motion_mm: f32,
     /// ...and the frame moves when more than this many samples do.
     pub motion_samples: usize,
     pub grid_step: usize,
@@ -40,8 +44,8 @@ pub struct VisionConfig {
     pub change_threshold: f32,
     /// ...or its depth moved by more than this, mm.
     pub depth_change_mm: f32,
-    /// The threshold rises to this many times the median difference between the two
-    /// settled images (their noise floor) when that is higher.
+    /// The change and motion thresholds rise to this many times the median difference
+    /// between the two images compared (their noise floor) when that is higher.
     pub noise_factor: f32,
     /// Smallest area of change, pixels (fragments near each other counted together).
     pub min_area: usize,
@@ -56,6 +60,7 @@ impl Default for VisionConfig {
         VisionConfig {
             settle_ms: 400.0,
             motion_threshold: 36,
+            depth_motion_mm: 5.0,
             motion_samples: 3,
             grid_step: 4,
             max_average: 12,
@@ -88,6 +93,14 @@ pub struct Observation {
     pub stamp_ns: u64,
 }
 
+/// Sparse samples of one frame, for motion: RGB triples, and depth in mm (0 = no reading;
+/// empty when depth is not used).
+#[derive(Debug, Clone, Default)]
+struct Samples {
+    rgb: Vec<u8>,
+    depth: Vec<u16>,
+}
+
 /// A settled image: the mean of the still frames.
 #[derive(Clone, Debug, PartialEq)]
 struct Settled {
@@ -105,7 +118,8 @@ pub struct FrontEnd {
     rests: Vec<Vec<RestPose>>,
     config: VisionConfig,
     fixed: Vec<ScenePart>,
-    anchor: Vec<u8>,
+    /// The samples of the frame after the last motion, which later frames are compared with.
+    anchor: Samples,
     still_since_ns: Option<u64>,
     settled: bool,
     acc_rgb: Vec<u32>,
@@ -148,7 +162,7 @@ impl FrontEnd {
             rests,
             config,
             fixed,
-            anchor: Vec::new(),
+            anchor: Samples::default(),
             still_since_ns: None,
             settled: false,
             acc_rgb: vec![0; 3 * n],
@@ -185,23 +199,12 @@ impl FrontEnd {
             return None;
         }
         let stamp = frame.header.stamp_ns;
-        let grid = self.grid(frame);
-        let moved = self.anchor.len() != grid.len() || {
-            let t = self.config.motion_threshold;
-            let moving = grid
-                .chunks_exact(3)
-                .zip(self.anchor.chunks_exact(3))
-                .filter(|(a, b)| {
-                    (0..3)
-                        .map(|c| (a[c] as i32 - b[c] as i32).unsigned_abs())
-                        .sum::<u32>()
-                        > t
-                })
-                .count();
-            moving > self.config.motion_samples
-        };
+        let now = self.samples(frame);
+        let moved = self.anchor.rgb.len() != now.rgb.len()
+            || self.anchor.depth.len() != now.depth.len()
+            || self.moving(&now);
         if moved || self.still_since_ns.is_none_or(|s| stamp < s) {
-            self.anchor = grid;
+            self.anchor = now;
             self.still_since_ns = Some(stamp);
             self.settled = false;
             self.acc_n = 0;
@@ -226,16 +229,48 @@ impl FrontEnd {
         obs
     }
 
-    fn grid(&self, f: &FrameView) -> Vec<u8> {
+    /// Whether the samples moved from the anchor's: more than `motion_samples` of them by
+    /// more than the motion threshold, in colour or (when used) in depth. Each threshold
+    /// rises with the noise of two single frames: nearly every sample shows none of the
+    /// hand, so the median difference is noise, and a fixed threshold under the tail of a
+    /// noisier camera's would see motion in every frame and never let the scene settle.
+    /// Depth sees a hand whatever its colour against the table: a threshold risen with
+    /// colour noise can miss the last frame of a hand leaving the view, and that one frame
+    /// in the mean is a change of depth.
+    fn moving(&self, now: &Samples) -> bool {
+        let c = &self.config;
+        let rgb = now
+            .rgb
+            .chunks_exact(3)
+            .zip(self.anchor.rgb.chunks_exact(3))
+            .map(|(a, b)| (0..3).map(|i| a[i].abs_diff(b[i]) as u32).sum());
+        let depth = now
+            .depth
+            .iter()
+            .zip(&self.anchor.depth)
+            .filter(|(a, b)| **a != 0 && **b != 0)
+            .map(|(a, b)| a.abs_diff(*b) as u32);
+        beyond_noise(rgb, c.motion_threshold as f32, c.noise_factor) > c.motion_samples
+            || beyond_noise(depth, c.depth_motion_mm, c.noise_factor) > c.motion_samples
+    }
+
+    /// Every `grid_step`-th pixel's colour, and its depth when depth is used.
+    fn samples(&self, f: &FrameView) -> Samples {
         let s = self.config.grid_step;
-        let mut g = Vec::with_capacity(3 * (f.width() / s + 1) * (f.height() / s + 1));
+        let n = (f.width() / s + 1) * (f.height() / s + 1);
+        let mut rgb = Vec::with_capacity(3 * n);
+        let mut depth = Vec::new();
+        let with_depth = self.config.use_depth && f.depth.is_some();
         for v in (s / 2..f.height()).step_by(s) {
             let row = v * f.header.rgb_stride as usize;
             for u in (s / 2..f.width()).step_by(s) {
-                g.extend_from_slice(&f.rgb[row + 3 * u..row + 3 * u + 3]);
+                rgb.extend_from_slice(&f.rgb[row + 3 * u..row + 3 * u + 3]);
+                if with_depth {
+                    depth.push(f.depth_at(u, v).unwrap_or(0));
+                }
             }
         }
-        g
+        Samples { rgb, depth }
     }
 
     fn accumulate(&mut self, f: &FrameView) {
@@ -548,6 +583,29 @@ impl FrontEnd {
         }
         Scene { parts }
     }
+}
+
+/// How many of `diffs` exceed `base`, or `factor` times their median when that is higher.
+/// Counted in a histogram (no sort, no allocation: it runs on every frame); differences
+/// past its last bin count as that bin, which only a median over 170 would reach.
+fn beyond_noise(diffs: impl Iterator<Item = u32>, base: f32, factor: f32) -> usize {
+    const BINS: usize = 1024;
+    let mut counts = [0u32; BINS];
+    let mut n = 0;
+    for d in diffs {
+        counts[(d as usize).min(BINS - 1)] += 1;
+        n += 1;
+    }
+    let mut below = 0;
+    let Some(median) = counts.iter().position(|&c| {
+        below += c;
+        below > n / 2
+    }) else {
+        return 0;
+    };
+    let t = base.max(factor * median as f32);
+    let first = (t.floor() as usize + 1).min(BINS);
+    counts[first..].iter().map(|&c| c as usize).sum()
 }
 
 /// The middle value of `v` (the upper one of an even count), reordering it; None when
