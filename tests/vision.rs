@@ -16,13 +16,16 @@ fn classifier() -> Classifier {
 
 fn check(scenario: &str, depth: bool, max_mm: f64, max_deg: f64) -> ScenarioReport {
     let sc = Scenario::load(Path::new(scenario)).unwrap();
-    check_scenario(sc, scenario, depth, max_mm, max_deg)
+    check_scenario(sc, scenario, depth, 1, max_mm, max_deg)
 }
 
+/// `scenario` shown one frame in `keep_every`: no spurious part, every part recognised and
+/// within `max_mm` / `max_deg`.
 fn check_scenario(
     sc: Scenario,
     scenario: &str,
     depth: bool,
+    keep_every: u64,
     max_mm: f64,
     max_deg: f64,
 ) -> ScenarioReport {
@@ -30,7 +33,7 @@ fn check_scenario(
         use_depth: depth,
         ..Default::default()
     };
-    let r = run_scenario(sc, classifier(), config);
+    let r = run_thinned(sc, classifier(), config, keep_every);
     assert_eq!(r.spurious, 0, "{scenario}: spurious observations");
     for p in &r.parts {
         assert_eq!(
@@ -101,7 +104,7 @@ fn a_camera_three_times_as_noisy_still_settles_and_sees_every_part() {
     for depth in [false, true] {
         let mut sc = Scenario::load(Path::new(path)).unwrap();
         sc.noise.rgb_sigma = 6.0;
-        let r = check_scenario(sc, path, depth, 3.0, 3.0);
+        let r = check_scenario(sc, path, depth, 1, 3.0, 3.0);
         assert!(!r.parts.is_empty() && r.parts.iter().all(|p| p.observation.is_some()));
     }
 }
@@ -130,6 +133,32 @@ fn depth_points_a_screw_the_right_way_though_its_shaft_is_hidden_in_the_bores() 
     // its head and a stub of shaft show, so the silhouette comparison that decides which
     // way it points must leave out what the parts already there hide (it was 180° off).
     check("tests/data/scenarios/t6_side_bolt.toml", true, 1.5, 1.5);
+}
+
+/// Shown one frame in four, t6's settled means average fewer frames and the lying screw's
+/// top face comes out a few pixels smaller. Its sides alone then fitted a standing screw's
+/// head better, and the screw came out 17.8 mm and 90° off. The heights measured over the
+/// whole area of change tell the two apart: a lying head's top is curved, a standing one's
+/// flat, and a lying screw's stub of shaft shows beside its head.
+#[test]
+fn depth_tells_a_lying_screw_from_a_standing_one_in_a_thinned_demonstration() {
+    let path = "tests/data/scenarios/t6_side_bolt.toml";
+    let sc = Scenario::load(Path::new(path)).unwrap();
+    let r = check_scenario(sc, path, true, 4, 1.5, 1.5);
+    assert!(r.parts.iter().any(|p| p.true_type == "screw"));
+}
+
+/// t8 shown one frame in twelve: a settled mean that caught the hand leaving put a strip of
+/// the cube placed before into the next cube's change, flush beside it at the same height,
+/// and the new cube's top face came out 52 mm long, its pose 10.9 mm off. The top face is
+/// now also tried without the surfaces the scene already had there; the accumulated
+/// heights are only as exact as the earlier outlines, so 3 mm of error is left (the
+/// bound here is 4 mm).
+#[test]
+fn a_strip_of_the_last_top_in_a_change_is_left_out_of_the_new_top_face() {
+    let path = "tests/data/scenarios/t8_double_deck.toml";
+    let sc = Scenario::load(Path::new(path)).unwrap();
+    check_scenario(sc, path, true, 12, 4.0, 1.5);
 }
 
 #[test]

@@ -8,6 +8,7 @@
 //! clock but the frames' stamps.
 
 pub mod classify;
+mod depth;
 pub mod image;
 pub mod pose;
 pub mod reference;
@@ -428,21 +429,51 @@ impl FrontEnd {
         let heights = &self.heights;
         let hidden_above = |h_top: f64| move |i: usize| heights[i] as f64 > h_top + 1.0;
 
-        let depth_top = match (&now.depth, self.config.use_depth) {
-            (Some(d), true) => self.top_face(d, &pixels),
-            _ => None,
+        // With depth, the top face of every AOC pixel and, when the AOC holds surfaces the
+        // scene already had, of the rest: both are tried, and the pose that fits best wins.
+        let measured = match (&now.depth, self.config.use_depth) {
+            (Some(d), true) => depth::world_heights(&self.camera, d, &pixels),
+            _ => Vec::new(),
         };
+        let tops: Vec<(Vec<u32>, f64)> = if measured.len() < self.config.min_area {
+            Vec::new()
+        } else {
+            let new = depth::not_already_there(&measured, &self.heights);
+            let both =
+                (new.len() >= self.config.min_area && new.len() < measured.len()).then_some(&new);
+            std::iter::once(&measured)
+                .chain(both)
+                .filter_map(|pts| depth::top_face(pts))
+                .collect()
+        };
+        let depth_top = tops.first().map(|t| t.1);
         let mut used_depth = false;
-        let (pose, h_top) = match (type_index, &depth_top) {
-            (Some(t), Some((top_px, h_top))) => {
+        let (pose, h_top) = match (type_index, depth_top) {
+            (Some(t), Some(h_first)) => {
                 used_depth = true;
-                let outline = outline_points(top_px, w);
-                let est = estimate_depth(&self.camera, &self.rests[t], &outline, *h_top);
-                let est = est.map(|(p, rest)| {
-                    let h_seat = *h_top - rest.height();
-                    orient_by_centroid(&self.camera, rest, p, seen, h_seat, &hidden_above(*h_top))
-                });
-                (est, *h_top)
+                let best = tops
+                    .iter()
+                    .filter_map(|(top_px, h_top)| {
+                        let outline = outline_points(top_px, w);
+                        estimate_depth(&self.camera, &self.rests[t], &outline, *h_top, &measured)
+                            .map(|(p, rest, cost)| (p, rest, cost, *h_top))
+                    })
+                    .min_by(|a, b| a.2.total_cmp(&b.2));
+                match best {
+                    Some((p, rest, _, h_top)) => {
+                        let h_seat = h_top - rest.height();
+                        let p = orient_by_centroid(
+                            &self.camera,
+                            rest,
+                            p,
+                            seen,
+                            h_seat,
+                            &hidden_above(h_top),
+                        );
+                        (Some(p), h_top)
+                    }
+                    None => (None, h_first),
+                }
             }
             (Some(t), None) => {
                 match estimate_rgb(&self.camera, &self.rests[t], &hull_img, &supports) {
@@ -460,7 +491,7 @@ impl FrontEnd {
                     None => (None, h_support),
                 }
             }
-            (None, Some((_, h_top))) => (None, *h_top),
+            (None, Some(h_top)) => (None, h_top),
             (None, None) => (None, h_support),
         };
         if type_index.is_some() || depth_top.is_some() {
@@ -491,36 +522,6 @@ impl FrontEnd {
             used_depth,
             stamp_ns: stamp,
         })
-    }
-
-    /// Pixels of the AOC on the top face and the face's height, from the mean depth.
-    fn top_face(&self, depth: &[f32], pixels: &[u32]) -> Option<(Vec<u32>, f64)> {
-        let w = self.camera.width as usize;
-        let pts: Vec<(u32, f64)> = pixels
-            .iter()
-            .filter_map(|&i| {
-                let z = depth[i as usize];
-                (z > 0.0).then(|| {
-                    let (u, v) = ((i as usize % w) as f64, (i as usize / w) as f64);
-                    (i, self.camera.unproject(u, v, z as f64).z)
-                })
-            })
-            .collect();
-        if pts.len() < self.config.min_area {
-            return None;
-        }
-        let mut zs: Vec<f64> = pts.iter().map(|p| p.1).collect();
-        zs.sort_by(f64::total_cmp);
-        let high = zs[(zs.len() * 97 / 100).min(zs.len() - 1)];
-        let mut top: Vec<f64> = zs.iter().copied().filter(|z| *z > high - 2.5).collect();
-        let h_top = top[top.len() / 2];
-        top.clear();
-        let px: Vec<u32> = pts
-            .iter()
-            .filter(|p| (p.1 - h_top).abs() < 1.5)
-            .map(|p| p.0)
-            .collect();
-        (px.len() >= 8).then_some((px, h_top))
     }
 
     /// Pixels whose centres lie inside a convex image polygon (counter-clockwise).

@@ -5,7 +5,9 @@
 //! estimate by the difference take that bias out. With depth the top face is measured
 //! directly.
 
+use super::depth::{misfit, MISFIT_PIXELS};
 use super::image::{convex_hull, min_area_rect, Rect};
+use crate::camsim::Primitive;
 use crate::catalog::{PartType, ShapeKind};
 use crate::frames::CameraModel;
 use crate::geometry::Pose;
@@ -26,6 +28,9 @@ pub struct RestPose {
     pub seat_z: f64,
     /// Outline points of the shapes, part frame (box corners, cylinder rims).
     pub points: Vec<Point3<f64>>,
+    /// The shapes as ray-castable solids, part frame: what a depth camera would see of the
+    /// part at a pose.
+    pub solids: Vec<Primitive>,
 }
 
 impl RestPose {
@@ -132,6 +137,7 @@ pub fn rest_poses(ty: &PartType) -> Vec<RestPose> {
                 top_z,
                 seat_z,
                 points: per_shape.iter().flatten().cloned().collect(),
+                solids: Primitive::of_part(ty, &Pose::identity(), 0),
             }
         })
         .collect()
@@ -182,28 +188,9 @@ fn wrap(a: f64, period: f64) -> f64 {
     }
 }
 
-/// The rest pose whose footprint sides best match a measured rectangle.
 /// Extra cost (mm) of resting on another face than the catalogue's natural one, so that
 /// an ambiguous outline keeps the natural pose.
 const UNNATURAL_REST_MM: f64 = 2.0;
-
-fn best_rest(
-    rests: &[RestPose],
-    measure: impl Fn(&RestPose) -> Option<(Rect, [f64; 4])>,
-) -> Option<(&RestPose, Rect)> {
-    let mut best: Option<(f64, &RestPose, Rect)> = None;
-    for (k, rest) in rests.iter().enumerate() {
-        if let Some((r, e)) = measure(rest) {
-            let (l, s, _) = dims(&e);
-            let unnatural = if k == 0 { 0.0 } else { UNNATURAL_REST_MM };
-            let cost = (r.long - l).abs() + (r.short - s).abs() + unnatural;
-            if best.as_ref().is_none_or(|b| cost < b.0 - 1e-9) {
-                best = Some((cost, rest, r));
-            }
-        }
-    }
-    best.map(|(_, rest, r)| (rest, r))
-}
 
 /// The silhouette of the part at `pose` in the image, parts under `h_support` hidden.
 fn predicted_silhouette(
@@ -295,16 +282,47 @@ fn fit_silhouette(
 }
 
 /// With depth: `top_outline` are image outline points of the pixels on the top face, whose
-/// height `h_top` was measured.
+/// height `h_top` was measured, and `measured` the world heights over the whole area of
+/// change (pixel index, z). Each face the part may rest on gives a pose from the top face's
+/// rectangle; the one whose top face matches the rectangle's sides and whose surface
+/// matches the measured heights best wins; with that cost (mm). Sides alone cannot tell a bolt lying with its
+/// shaft hidden from one standing: both show a head-sized top, but a lying head is curved.
 pub fn estimate_depth<'a>(
     cam: &CameraModel,
     rests: &'a [RestPose],
     top_outline: &[[f64; 2]],
     h_top: f64,
-) -> Option<(Pose, &'a RestPose)> {
+    measured: &[(u32, f64)],
+) -> Option<(Pose, &'a RestPose, f64)> {
     let r = rect_on_plane(cam, top_outline, h_top)?;
-    let (rest, r) = best_rest(rests, |rest| Some((r, rest.top_face)))?;
-    Some((pose_from_rect(rest, &rest.top_face, &r, h_top), rest))
+    let sample: Vec<(u32, f64)> = measured
+        .iter()
+        .step_by(measured.len().div_ceil(MISFIT_PIXELS).max(1))
+        .copied()
+        .collect();
+    let mut best: Option<(f64, Pose, &RestPose)> = None;
+    for (k, rest) in rests.iter().enumerate() {
+        let (l, s, _) = dims(&rest.top_face);
+        let unnatural = if k == 0 { 0.0 } else { UNNATURAL_REST_MM };
+        let sides = (r.long - l).abs() + (r.short - s).abs() + unnatural;
+        // A misfit is never negative: sides already worse than the best need no casting.
+        if best.as_ref().is_some_and(|b| sides >= b.0 - 1e-9) {
+            continue;
+        }
+        let pose = pose_from_rect(rest, &rest.top_face, &r, h_top);
+        // The rectangle leaves the half turn open; either may be the one the heights fit.
+        let heights = misfit(cam, &rest.solids, &pose, &sample).min(misfit(
+            cam,
+            &rest.solids,
+            &half_turn(rest, &pose),
+            &sample,
+        ));
+        let cost = sides + heights;
+        if best.as_ref().is_none_or(|b| cost < b.0 - 1e-9) {
+            best = Some((cost, pose, rest));
+        }
+    }
+    best.map(|(cost, pose, rest)| (pose, rest, cost))
 }
 
 fn polygon_centroid(poly: &[[f64; 2]]) -> Option<[f64; 2]> {
@@ -335,14 +353,7 @@ pub fn orient_by_centroid(
     h_support: f64,
     hidden: &dyn Fn(usize) -> bool,
 ) -> Pose {
-    let fc = center(&rest.top_face);
-    // The top face's centre in world: the rest frame is the part frame turned by
-    // `rest.rotation`, then yawed, so part-frame offsets come back through its inverse.
-    let yawed = pose.rotation * rest.rotation.inverse();
-    let pivot = pose.translation.vector + yawed * Vector3::new(fc[0], fc[1], 0.0);
-    let half = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), PI);
-    let turned_t = pivot + half * (pose.translation.vector - pivot);
-    let turned = Pose::from_parts(Translation3::from(turned_t), half * pose.rotation);
+    let turned = half_turn(rest, &pose);
     let miss = |p: &Pose| {
         let pred = convex_hull(predicted_silhouette(cam, rest, p, h_support));
         visible_centroid(&pred, cam.width as usize, cam.height as usize, hidden)
@@ -355,6 +366,18 @@ pub fn orient_by_centroid(
     } else {
         pose
     }
+}
+
+/// `pose` turned half a turn about the vertical through its top face's centre.
+fn half_turn(rest: &RestPose, pose: &Pose) -> Pose {
+    let fc = center(&rest.top_face);
+    // The top face's centre in world: the rest frame is the part frame turned by
+    // `rest.rotation`, then yawed, so part-frame offsets come back through its inverse.
+    let yawed = pose.rotation * rest.rotation.inverse();
+    let pivot = pose.translation.vector + yawed * Vector3::new(fc[0], fc[1], 0.0);
+    let half = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), PI);
+    let turned_t = pivot + half * (pose.translation.vector - pivot);
+    Pose::from_parts(Translation3::from(turned_t), half * pose.rotation)
 }
 
 /// The centroid of the pixel centres inside the convex polygon `poly` that `hidden` does

@@ -1,0 +1,163 @@
+//! What the depth plane says about a change: the world height of each of its pixels, which
+//! of them show a surface the scene did not have before, the top face, and how far the
+//! heights a part would show at a pose are from the measured ones. The last tells apart
+//! rest poses whose top faces look alike (a bolt lying with its shaft hidden in bores, or
+//! standing on its head: both show a head-sized top, but a lying head is curved).
+
+use crate::camsim::Primitive;
+use crate::frames::CameraModel;
+use crate::geometry::Pose;
+
+/// A surface seen within this (mm) of the height the scene already had at that pixel was
+/// there before.
+const ALREADY_THERE_MM: f64 = 1.5;
+
+/// Height misfits larger than this (mm) count as this much: a pixel the pose does not
+/// explain at all (the part predicted elsewhere, or nothing hit) is one such miss.
+const MISFIT_CAP_MM: f64 = 10.0;
+
+/// At most this many measured pixels are compared with a pose's predicted heights.
+pub const MISFIT_PIXELS: usize = 400;
+
+/// The world height of every pixel of `pixels` that has a depth (pixel index, z).
+pub fn world_heights(cam: &CameraModel, depth: &[f32], pixels: &[u32]) -> Vec<(u32, f64)> {
+    let w = cam.width as usize;
+    pixels
+        .iter()
+        .filter_map(|&i| {
+            let z = depth[i as usize];
+            (z > 0.0).then(|| {
+                let (u, v) = ((i as usize % w) as f64, (i as usize / w) as f64);
+                (i, cam.unproject(u, v, z as f64).z)
+            })
+        })
+        .collect()
+}
+
+/// The points whose height differs from the one the scene already had there, `heights`
+/// (per pixel). A settled mean that caught the hand leaving can put a strip of the last
+/// part's top into this change, flush beside the new top at the same height; but the
+/// accumulated heights are only as exact as the earlier changes' outlines, so the caller
+/// tries the top face with and without these points.
+pub fn not_already_there(pts: &[(u32, f64)], heights: &[f32]) -> Vec<(u32, f64)> {
+    pts.iter()
+        .filter(|p| (p.1 - heights[p.0 as usize] as f64).abs() >= ALREADY_THERE_MM)
+        .copied()
+        .collect()
+}
+
+/// The pixels on the top face of `pts` (pixel index, world z) and the face's height.
+pub fn top_face(pts: &[(u32, f64)]) -> Option<(Vec<u32>, f64)> {
+    let mut zs: Vec<f64> = pts.iter().map(|p| p.1).collect();
+    zs.sort_by(f64::total_cmp);
+    let high = *zs.get((zs.len() * 97 / 100).min(zs.len().saturating_sub(1)))?;
+    let top: Vec<f64> = zs.into_iter().filter(|z| *z > high - 2.5).collect();
+    let h_top = top[top.len() / 2];
+    let px: Vec<u32> = pts
+        .iter()
+        .filter(|p| (p.1 - h_top).abs() < 1.5)
+        .map(|p| p.0)
+        .collect();
+    (px.len() >= 8).then_some((px, h_top))
+}
+
+/// Mean misfit (mm, each capped) between the measured world heights `measured` (pixel
+/// index, z) and the heights the surface of `solids` (part frame) would have there with the
+/// part at `world_from_part`.
+pub fn misfit(
+    cam: &CameraModel,
+    solids: &[Primitive],
+    world_from_part: &Pose,
+    measured: &[(u32, f64)],
+) -> f64 {
+    if measured.is_empty() {
+        return 0.0;
+    }
+    let placed: Vec<Primitive> = solids
+        .iter()
+        .map(|s| Primitive {
+            world_from_solid: world_from_part * s.world_from_solid,
+            ..s.clone()
+        })
+        .collect();
+    let o = cam.camera_center();
+    let w = cam.width as usize;
+    let rot = cam.world_from_camera.rotation;
+    let total: f64 = measured
+        .iter()
+        .map(|&(i, z)| {
+            let i = i as usize;
+            let d = rot * cam.ray_camera((i % w) as f64, (i / w) as f64);
+            placed
+                .iter()
+                .filter_map(|s| s.hit(&o, &d).map(|h| h.0))
+                .min_by(f64::total_cmp)
+                .map_or(MISFIT_CAP_MM, |t| {
+                    (o.z + t * d.z - z).abs().min(MISFIT_CAP_MM)
+                })
+        })
+        .sum();
+    total / measured.len() as f64
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::catalog::parse_catalog;
+    use nalgebra::{Translation3, UnitQuaternion, Vector3};
+
+    fn camera() -> CameraModel {
+        CameraModel {
+            camera_id: 1,
+            width: 640,
+            height: 480,
+            fx: 900.0,
+            fy: 900.0,
+            cx: 319.5,
+            cy: 239.5,
+            world_from_camera: Pose::from_parts(
+                Translation3::new(0.0, 0.0, 650.0),
+                UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI),
+            ),
+        }
+    }
+
+    /// Heights cast from the part at `truth` fit `truth` exactly, and a pose 5 mm higher by
+    /// 5 mm on every pixel the two share.
+    #[test]
+    fn the_true_pose_explains_its_own_heights() {
+        let cat =
+            parse_catalog(include_str!("../../config/parts.toml"), "config/parts.toml").unwrap();
+        let cube = cat.types.iter().find(|t| t.name == "cube").unwrap();
+        let solids = Primitive::of_part(cube, &Pose::identity(), 0);
+        let cam = camera();
+        let truth = Pose::from_parts(
+            Translation3::new(20.0, -10.0, 15.0),
+            UnitQuaternion::identity(),
+        );
+        let placed = Primitive::of_part(cube, &truth, 0);
+        let o = cam.camera_center();
+        let rot = cam.world_from_camera.rotation;
+        let measured: Vec<(u32, f64)> = (0..640u32 * 480)
+            .step_by(7)
+            .filter_map(|i| {
+                let d = rot * cam.ray_camera((i % 640) as f64, (i / 640) as f64);
+                placed
+                    .iter()
+                    .filter_map(|s| s.hit(&o, &d).map(|h| h.0))
+                    .min_by(f64::total_cmp)
+                    .map(|t| (i, o.z + t * d.z))
+            })
+            .collect();
+        assert!(measured.len() > 100);
+        assert!(misfit(&cam, &solids, &truth, &measured) < 1e-9);
+        let higher = Pose::from_parts(
+            Translation3::new(20.0, -10.0, 20.0),
+            UnitQuaternion::identity(),
+        );
+        let m = misfit(&cam, &solids, &higher, &measured);
+        assert!(m > 4.0 && m <= 10.0, "{m}");
+        let (px, h_top) = top_face(&measured).unwrap();
+        assert!((h_top - 30.0).abs() < 1e-9 && px.len() * 2 > measured.len());
+    }
+}
