@@ -448,7 +448,8 @@ impl FrontEnd {
         };
         let depth_top = tops.first().map(|t| t.1);
         let mut used_depth = false;
-        let (pose, h_top) = match (type_index, depth_top) {
+        // The estimate, with the height of its top and of its seat.
+        let (estimate, h_top) = match (type_index, depth_top) {
             (Some(t), Some(h_first)) => {
                 used_depth = true;
                 let best = tops
@@ -460,40 +461,22 @@ impl FrontEnd {
                     })
                     .min_by(|a, b| a.2.total_cmp(&b.2));
                 match best {
-                    Some((p, rest, _, h_top)) => {
-                        let h_seat = h_top - rest.height();
-                        let p = orient_by_centroid(
-                            &self.camera,
-                            rest,
-                            p,
-                            seen,
-                            h_seat,
-                            &hidden_above(h_top),
-                        );
-                        (Some(p), h_top)
-                    }
+                    Some((p, rest, _, h)) => (Some((p, rest, h - rest.height())), h),
                     None => (None, h_first),
                 }
             }
             (Some(t), None) => {
                 match estimate_rgb(&self.camera, &self.rests[t], &hull_img, &supports) {
-                    Some((p, rest, h, h_seat)) => {
-                        let p = orient_by_centroid(
-                            &self.camera,
-                            rest,
-                            p,
-                            seen,
-                            h_seat,
-                            &hidden_above(h),
-                        );
-                        (Some(p), h)
-                    }
+                    Some((p, rest, h, h_seat)) => (Some((p, rest, h_seat)), h),
                     None => (None, h_support),
                 }
             }
             (None, Some(h_top)) => (None, h_top),
             (None, None) => (None, h_support),
         };
+        let pose = estimate.map(|(p, rest, h_seat)| {
+            orient_by_centroid(&self.camera, rest, p, seen, h_seat, &hidden_above(h_top))
+        });
         if type_index.is_some() || depth_top.is_some() {
             for &i in &inside {
                 self.heights[i as usize] = h_top as f32;
