@@ -139,7 +139,7 @@ fn depth_points_a_screw_the_right_way_though_its_shaft_is_hidden_in_the_bores() 
 /// top face comes out a few pixels smaller. Its sides alone then fitted a standing screw's
 /// head better, and the screw came out 17.8 mm and 90° off. The heights measured over the
 /// whole area of change tell the two apart: a lying head's top is curved, a standing one's
-/// flat, and a lying screw's stub of shaft shows beside its head.
+/// flat.
 #[test]
 fn depth_tells_a_lying_screw_from_a_standing_one_in_a_thinned_demonstration() {
     let path = "tests/data/scenarios/t6_side_bolt.toml";
@@ -148,12 +148,12 @@ fn depth_tells_a_lying_screw_from_a_standing_one_in_a_thinned_demonstration() {
     assert!(r.parts.iter().any(|p| p.true_type == "screw"));
 }
 
-/// t8 shown one frame in twelve: a settled mean that caught the hand leaving put a strip of
-/// the cube placed before into the next cube's change, flush beside it at the same height,
-/// and the new cube's top face came out 52 mm long, its pose 10.9 mm off. The top face is
-/// now also tried without the surfaces the scene already had there; the accumulated
-/// heights are only as exact as the earlier outlines, so 3 mm of error is left (the
-/// bound here is 4 mm).
+/// t8 shown one frame in twelve: a strip of the cube placed before, flush beside the next
+/// and at the same height, was in the next cube's change (the settled image before had
+/// caught something over it, and camsim moves only the hand), and the new cube's top face
+/// came out 52 mm long, its pose 10.9 mm off. The top face is now also tried without the
+/// surfaces the scene already had there; the accumulated heights are only as exact as the
+/// earlier outlines, so 3 mm of error is left (the bound here is 4 mm).
 #[test]
 fn a_strip_of_the_last_top_in_a_change_is_left_out_of_the_new_top_face() {
     let path = "tests/data/scenarios/t8_double_deck.toml";

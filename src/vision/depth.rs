@@ -35,8 +35,8 @@ pub fn world_heights(cam: &CameraModel, depth: &[f32], pixels: &[u32]) -> Vec<(u
 }
 
 /// The points whose height differs from the one the scene already had there, `heights`
-/// (per pixel). A settled mean that caught the hand leaving can put a strip of the last
-/// part's top into this change, flush beside the new top at the same height; but the
+/// (per pixel). A settled image that caught the hand over the last part can put a strip
+/// of its top into this change, flush beside the new top at the same height; but the
 /// accumulated heights are only as exact as the earlier changes' outlines, so the caller
 /// tries the top face with and without these points.
 pub fn not_already_there(pts: &[(u32, f64)], heights: &[f32]) -> Vec<(u32, f64)> {

@@ -3,7 +3,7 @@
 //! surface. From colour alone the silhouette includes side faces seen in perspective; a few
 //! rounds of predicting the silhouette of the part at the estimated pose and moving the
 //! estimate by the difference take that bias out. With depth the top face is measured
-//! directly.
+//! directly, and the heights over the whole change help choose the face it rests on.
 
 use super::depth::{misfit, MISFIT_PIXELS};
 use super::image::{convex_hull, min_area_rect, Rect};
@@ -285,8 +285,9 @@ fn fit_silhouette(
 /// height `h_top` was measured, and `measured` the world heights over the whole area of
 /// change (pixel index, z). Each face the part may rest on gives a pose from the top face's
 /// rectangle; the one whose top face matches the rectangle's sides and whose surface
-/// matches the measured heights best wins; with that cost (mm). Sides alone cannot tell a bolt lying with its
-/// shaft hidden from one standing: both show a head-sized top, but a lying head is curved.
+/// matches the measured heights best wins, returned with that cost (mm). Sides alone
+/// cannot tell a bolt lying with its shaft hidden from one standing: both show a head-sized
+/// top, but a lying head is curved.
 pub fn estimate_depth<'a>(
     cam: &CameraModel,
     rests: &'a [RestPose],
