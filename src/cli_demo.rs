@@ -247,11 +247,7 @@ impl Station {
             &std::fs::read_to_string(&result_path)?,
             &result_path.display().to_string(),
         )?;
-        let relations = result
-            .relations
-            .iter()
-            .map(teachcell::daemon::station::describe)
-            .collect();
+        let relations = result.relations.iter().map(ToString::to_string).collect();
         // The newest module is this demonstration's (each has its own name).
         let module = std::fs::read_dir(&programs)?
             .flatten()

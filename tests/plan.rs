@@ -48,17 +48,6 @@ fn results() -> &'static Vec<(String, InferenceResult)> {
     })
 }
 
-fn describe(r: &teachcell::scene::RelationRecord) -> String {
-    format!(
-        "{} {}.{} ~ {}.{}",
-        r.kind.as_str(),
-        r.a.part,
-        r.a.feature,
-        r.b.part,
-        r.b.feature
-    )
-}
-
 fn plan_of(r: &InferenceResult, cell: &CellConfig, robot: &Robot) -> Result<Plan, PlanError> {
     let cat = kit();
     plan(&PlanRequest {
@@ -102,7 +91,7 @@ fn every_task_plans_and_insertions_follow_the_relations() {
             let parts_rel: Vec<&teachcell::scene::RelationRecord> = r
                 .relations
                 .iter()
-                .filter(|rel| s.relations.contains(&describe(rel)))
+                .filter(|rel| s.relations.contains(&rel.to_string()))
                 .collect();
             assert_eq!(parts_rel.len(), s.relations.len(), "{:?}", s.relations);
             let world_dir = |rel: &teachcell::scene::RelationRecord, own: bool| {
@@ -140,7 +129,7 @@ fn every_task_plans_and_insertions_follow_the_relations() {
                     world_dir(rel, true).cross(&d).norm() < 1e-6,
                     "{name} {}: insertion {d:?} off the axis of {}",
                     s.part,
-                    describe(rel)
+                    rel
                 ),
                 None => assert!(
                     parts_rel

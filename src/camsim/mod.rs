@@ -155,7 +155,7 @@ impl CamSim {
         let ty = &self.scenario.catalog.types[part.type_index];
         let top = Primitive::of_part(ty, &part.world_from_part, 0)
             .iter()
-            .flat_map(bound_top)
+            .flat_map(|s| s.bound_corners().map(|c| c.z))
             .fold(f64::NEG_INFINITY, f64::max);
         let from = {
             let a = 2.0 * std::f64::consts::PI * (0.13 + 0.37 * i as f64);
@@ -397,34 +397,6 @@ impl CamSim {
 
 fn placement_ms(t: &Timing) -> f64 {
     t.approach_ms + t.dwell_ms + t.retreat_ms + t.still_ms
-}
-
-fn bound_top(p: &Primitive) -> Vec<f64> {
-    // Top of a solid: its bounding corners' highest z.
-    let (lo, hi) = match p.solid {
-        Solid::Box { half } => (-half, half),
-        Solid::Cylinder {
-            radius,
-            half_length,
-        } => (
-            Vector3::new(-radius, -radius, -half_length),
-            Vector3::new(radius, radius, half_length),
-        ),
-        Solid::Capsule { radius, length } => (
-            Vector3::repeat(-radius),
-            Vector3::new(radius, radius, length + radius),
-        ),
-    };
-    (0..8)
-        .map(|i| {
-            let c = Vector3::new(
-                if i & 1 == 0 { lo.x } else { hi.x },
-                if i & 2 == 0 { lo.y } else { hi.y },
-                if i & 4 == 0 { lo.z } else { hi.z },
-            );
-            (p.world_from_solid * Point3::from(c)).z
-        })
-        .collect()
 }
 
 /// xorshift64*: fast and good enough for sensor noise.

@@ -57,7 +57,7 @@ impl Primitive {
     }
 
     /// Corners of a box bounding the solid, world frame.
-    fn bound_corners(&self) -> [Point3<f64>; 8] {
+    pub(crate) fn bound_corners(&self) -> [Point3<f64>; 8] {
         let (lo, hi) = match self.solid {
             Solid::Box { half } => (-half, half),
             Solid::Cylinder {

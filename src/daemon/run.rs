@@ -17,7 +17,7 @@ use super::config::{parse_daemon_config, DaemonConfig, Env, FinishTrigger};
 use super::control::{self, Command, Request, Response};
 use super::notify::Notifier;
 use super::sending::{executed, finish, send_pending_if_safe, Ctx, Executed, RetryPolicy};
-use super::station::{describe, Phase, Station, StationError};
+use super::station::{Phase, Station, StationError};
 use crate::catalog::{parse_catalog, Catalog};
 use crate::frames::FrameCounters;
 use crate::scene::{InferenceResult, ScenePart};
@@ -501,7 +501,7 @@ fn status_json(st: &Station, cfg: &DaemonConfig, sending: bool) -> serde_json::V
         "demo": st.demo,
         "phase": st.phase,
         "parts": parts,
-        "relations": st.relations().iter().map(describe).collect::<Vec<_>>(),
+        "relations": st.relations().iter().map(ToString::to_string).collect::<Vec<_>>(),
         "last_update_ms": st.last_update_ms,
         "counters": st.counters,
         "pending_program": st.pending_program,

@@ -298,7 +298,7 @@ impl Station {
     }
 
     fn journal_decision(&mut self) -> Result<(), StationError> {
-        let relations = self.relations().iter().map(describe).collect();
+        let relations = self.relations().iter().map(ToString::to_string).collect();
         let parts = self.parts().len();
         self.journal.append(&Entry::Decision { parts, relations })?;
         Ok(())
@@ -455,18 +455,6 @@ impl Station {
     pub fn state_dir(&self) -> &Path {
         &self.state_dir
     }
-}
-
-/// `coplanar plate.top ~ cube1.bottom`
-pub fn describe(r: &RelationRecord) -> String {
-    format!(
-        "{} {}.{} ~ {}.{}",
-        r.kind.as_str(),
-        r.a.part,
-        r.a.feature,
-        r.b.part,
-        r.b.feature
-    )
 }
 
 fn prune(dir: &Path, keep: usize) {

@@ -7,7 +7,7 @@
 use crate::catalog::Catalog;
 use crate::geometry::collision::{part_obbs, penetration};
 use crate::geometry::{Pose, RelationKind};
-use crate::scene::{InferenceResult, RelationRecord};
+use crate::scene::InferenceResult;
 use nalgebra::{Unit, Vector3};
 
 /// Faces farther apart than this are coplanar but not in contact, mm.
@@ -24,17 +24,6 @@ pub struct Insertion {
     pub relations: Vec<String>,
     /// Whether a colinear relation fixed the axis (else contact normals or the default).
     pub from_axis: bool,
-}
-
-pub(crate) fn describe(r: &RelationRecord) -> String {
-    format!(
-        "{} {}.{} ~ {}.{}",
-        r.kind.as_str(),
-        r.a.part,
-        r.a.feature,
-        r.b.part,
-        r.b.feature
-    )
 }
 
 /// The insertion of `part` (index into `result.parts`) given the parts in `present`
@@ -88,7 +77,7 @@ pub fn insertion(
                 axes.push((
                     pose_of(o).rotation * ax.direction.into_inner(),
                     depth > TOUCH_MM,
-                    describe(r),
+                    r.to_string(),
                 ));
             }
             RelationKind::Coplanar => {
@@ -106,7 +95,7 @@ pub fn insertion(
                     continue;
                 }
                 normals.push(no);
-                relations.push(describe(r));
+                relations.push(r.to_string());
             }
         }
     }

@@ -50,6 +50,22 @@ pub struct RelationRecord {
     pub b: FeatureRef,
 }
 
+/// `coplanar plate.top ~ cube1.bottom`: how the daemon's status, the planner's reasons and
+/// the demo's summary name a relation.
+impl std::fmt::Display for RelationRecord {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "{} {}.{} ~ {}.{}",
+            self.kind.as_str(),
+            self.a.part,
+            self.a.feature,
+            self.b.part,
+            self.b.feature
+        )
+    }
+}
+
 #[derive(Debug, Clone)]
 pub struct ResultPart {
     pub id: String,
