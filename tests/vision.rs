@@ -151,14 +151,15 @@ fn depth_tells_a_lying_screw_from_a_standing_one_in_a_thinned_demonstration() {
 /// t8 shown one frame in twelve: a strip of the cube placed before, flush beside the next
 /// and at the same height, was in the next cube's change (the settled image before had
 /// caught something over it, and camsim moves only the hand), and the new cube's top face
-/// came out 52 mm long, its pose 10.9 mm off. The top face is now also tried without the
-/// surfaces the scene already had there; the accumulated heights are only as exact as the
-/// earlier outlines, so 3 mm of error is left (the bound here is 4 mm).
+/// came out 52 mm long, its pose 10.9 mm off. The top face is also tried without the
+/// surfaces the scene already had there; but the accumulated heights are only as exact as
+/// the earlier outlines, and that top face came out 24.6 mm across (3 mm off) until the
+/// side it lacked was restored where the left-out points continue it flush.
 #[test]
 fn a_strip_of_the_last_top_in_a_change_is_left_out_of_the_new_top_face() {
     let path = "tests/data/scenarios/t8_double_deck.toml";
     let sc = Scenario::load(Path::new(path)).unwrap();
-    check_scenario(sc, path, true, 12, 4.0, 1.5);
+    check_scenario(sc, path, true, 12, 1.5, 1.5);
 }
 
 #[test]

@@ -1,9 +1,11 @@
 //! What the depth plane says about a change: the world height of each of its pixels, which
-//! of them show a surface the scene did not have before, the top face, and how far the
-//! heights a part would show at a pose are from the measured ones. The last tells apart
-//! rest poses whose top faces look alike (a bolt lying with its shaft hidden in bores, or
-//! standing on its head: both show a head-sized top, but a lying head is curved).
+//! of them show a surface the scene did not have before, the top face (and where leaving
+//! those out cut it short), and how far the heights a part would show at a pose are from
+//! the measured ones. The last tells apart rest poses whose top faces look alike (a bolt
+//! lying with its shaft hidden in bores, or standing on its head: both show a head-sized
+//! top, but a lying head is curved).
 
+use super::image::Rect;
 use crate::camsim::Primitive;
 use crate::frames::CameraModel;
 use crate::geometry::Pose;
@@ -18,6 +20,19 @@ const MISFIT_CAP_MM: f64 = 10.0;
 
 /// At most this many measured pixels are compared with a pose's predicted heights.
 pub const MISFIT_PIXELS: usize = 400;
+
+/// Points within this (mm) of the top face's height are on the top face.
+const TOP_BAND_MM: f64 = 1.5;
+
+/// A top face this much (mm) shorter than the rest's is looked at for a cut, up to this
+/// share of the rest's side: a cut takes a strip off a side, not most of the face (a
+/// neighbour's top flush beside a small face would otherwise make it any larger rest).
+const CUT_MIN_MM: f64 = 1.0;
+const CUT_MAX_SHARE: f64 = 0.25;
+
+/// At least this many flush points beyond one side, and four times those beyond the other,
+/// make a cut.
+const CUT_MIN_POINTS: usize = 8;
 
 /// The world height of every pixel of `pixels` that has a depth (pixel index, z).
 pub fn world_heights(cam: &CameraModel, depth: &[f32], pixels: &[u32]) -> Vec<(u32, f64)> {
@@ -55,10 +70,74 @@ pub fn top_face(pts: &[(u32, f64)]) -> Option<(Vec<u32>, f64)> {
     let h_top = top[top.len() / 2];
     let px: Vec<u32> = pts
         .iter()
-        .filter(|p| (p.1 - h_top).abs() < 1.5)
+        .filter(|p| (p.1 - h_top).abs() < TOP_BAND_MM)
         .map(|p| p.0)
         .collect();
     (px.len() >= 8).then_some((px, h_top))
+}
+
+/// The points of `measured` on the top face's plane `h_top` (the plane the rectangle of
+/// the top is measured on), whether or not they were kept in the top face.
+pub fn flush_points(cam: &CameraModel, measured: &[(u32, f64)], h_top: f64) -> Vec<[f64; 2]> {
+    let w = cam.width as usize;
+    measured
+        .iter()
+        .filter(|p| (p.1 - h_top).abs() < TOP_BAND_MM)
+        .filter_map(|&(i, _)| {
+            let i = i as usize;
+            cam.intersect_z((i % w) as f64, (i / w) as f64, h_top)
+                .map(|q| [q.x, q.y])
+        })
+        .collect()
+}
+
+/// The top face's rectangle `r` with each side the rest's top face (`long`, `short`, mm)
+/// is missing restored where the top face was cut: where the points left out as already
+/// there continue it flush on one side only (the accumulated heights of an earlier part
+/// whose outline reached over this one's place), the rectangle grows on that side by what
+/// it lacks. A face cut on both sides, or short with nothing flush beside it, is left as
+/// measured. `flush` are [`flush_points`]; those of the top face itself lie inside `r`.
+pub fn restore_cut(r: &Rect, long: f64, short: f64, flush: &[[f64; 2]]) -> Rect {
+    let mut out = *r;
+    let (c, s) = (r.angle.cos(), r.angle.sin());
+    // Along the long side, then across it: (direction, wanted width, measured, the other).
+    let axes = [
+        ([c, s], long, r.long, r.short),
+        ([-s, c], short, r.short, r.long),
+    ];
+    for (k, (dir, want, have, other)) in axes.into_iter().enumerate() {
+        let lack = want - have;
+        if lack < CUT_MIN_MM || lack > CUT_MAX_SHARE * want {
+            continue;
+        }
+        let (mut plus, mut minus) = (0usize, 0usize);
+        for p in flush {
+            let d = [p[0] - r.center[0], p[1] - r.center[1]];
+            let along = d[0] * dir[0] + d[1] * dir[1];
+            let across = -d[0] * dir[1] + d[1] * dir[0];
+            if across.abs() > other / 2.0 || along.abs() <= have / 2.0 {
+                continue;
+            }
+            if along.abs() <= have / 2.0 + lack {
+                *if along > 0.0 { &mut plus } else { &mut minus } += 1;
+            }
+        }
+        let side = if plus >= CUT_MIN_POINTS && plus >= 4 * minus {
+            1.0
+        } else if minus >= CUT_MIN_POINTS && minus >= 4 * plus {
+            -1.0
+        } else {
+            continue;
+        };
+        out.center[0] += side * dir[0] * lack / 2.0;
+        out.center[1] += side * dir[1] * lack / 2.0;
+        if k == 0 {
+            out.long = want;
+        } else {
+            out.short = want;
+        }
+    }
+    out
 }
 
 /// Mean misfit (mm, each capped) between the measured world heights `measured` (pixel
@@ -159,5 +238,47 @@ mod tests {
         assert!(m > 4.0 && m <= 10.0, "{m}");
         let (px, h_top) = top_face(&measured).unwrap();
         assert!((h_top - 30.0).abs() < 1e-9 && px.len() * 2 > measured.len());
+    }
+
+    /// A 30 × 30 top measured 24 mm across, with points flush beside the short side on
+    /// one side only, is restored there; flush on both sides, or none, it stays measured.
+    #[test]
+    fn a_top_cut_on_one_side_is_restored_on_that_side() {
+        let angle = 0.3f64;
+        let (c, s) = (angle.cos(), angle.sin());
+        let r = Rect {
+            center: [10.0, -5.0],
+            angle,
+            long: 30.0,
+            short: 24.0,
+        };
+        // A grid of points (rect frame), mapped to world.
+        let band = |lo: f64, hi: f64| -> Vec<[f64; 2]> {
+            let mut v = Vec::new();
+            for i in 0..20 {
+                for j in 0..4 {
+                    let (a, b) = (
+                        -14.0 + 1.5 * i as f64,
+                        lo + (hi - lo) * (j as f64 + 0.5) / 4.0,
+                    );
+                    v.push([r.center[0] + a * c - b * s, r.center[1] + a * s + b * c]);
+                }
+            }
+            v
+        };
+        let restored = restore_cut(&r, 30.0, 30.0, &band(12.0, 17.0));
+        assert!((restored.short - 30.0).abs() < 1e-12 && restored.long == 30.0);
+        let moved = [
+            restored.center[0] - r.center[0],
+            restored.center[1] - r.center[1],
+        ];
+        assert!((moved[0] - (-s * 3.0)).abs() < 1e-12 && (moved[1] - c * 3.0).abs() < 1e-12);
+
+        let mut both = band(12.0, 17.0);
+        both.extend(band(-17.0, -12.0));
+        assert_eq!(restore_cut(&r, 30.0, 30.0, &both), r);
+        assert_eq!(restore_cut(&r, 30.0, 30.0, &[]), r);
+        // A rest half again as wide is not made out of a neighbour's flush top.
+        assert_eq!(restore_cut(&r, 30.0, 40.0, &band(12.0, 28.0)), r);
     }
 }

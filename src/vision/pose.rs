@@ -5,7 +5,7 @@
 //! estimate by the difference take that bias out. With depth the top face is measured
 //! directly, and the heights over the whole change help choose the face it rests on.
 
-use super::depth::{misfit, MISFIT_PIXELS};
+use super::depth::{flush_points, misfit, restore_cut, MISFIT_PIXELS};
 use super::image::{convex_hull, min_area_rect, Rect};
 use crate::camsim::Primitive;
 use crate::catalog::{PartType, ShapeKind};
@@ -296,6 +296,7 @@ pub fn estimate_depth<'a>(
     measured: &[(u32, f64)],
 ) -> Option<(Pose, &'a RestPose, f64)> {
     let r = rect_on_plane(cam, top_outline, h_top)?;
+    let flush = flush_points(cam, measured, h_top);
     let sample: Vec<(u32, f64)> = measured
         .iter()
         .step_by(measured.len().div_ceil(MISFIT_PIXELS).max(1))
@@ -304,6 +305,7 @@ pub fn estimate_depth<'a>(
     let mut best: Option<(f64, Pose, &RestPose)> = None;
     for (k, rest) in rests.iter().enumerate() {
         let (l, s, _) = dims(&rest.top_face);
+        let r = restore_cut(&r, l, s, &flush);
         let unnatural = if k == 0 { 0.0 } else { UNNATURAL_REST_MM };
         let sides = (r.long - l).abs() + (r.short - s).abs() + unnatural;
         // A misfit is never negative: sides already worse than the best need no casting.
