@@ -109,6 +109,18 @@ fn a_camera_three_times_as_noisy_still_settles_and_sees_every_part() {
     }
 }
 
+/// A depth camera with 3 mm of noise seen one frame in twelve: each settled image is the
+/// mean of a frame or two, and the top face's band of heights then held only its upper
+/// part, so every part was seen about 2.5 mm high (t3's stick 3.00 mm off). Each pixel's
+/// depth is now the median of its neighbourhood when the settled images are that noisy.
+#[test]
+fn a_noisy_depth_camera_seen_one_frame_in_twelve_puts_every_top_at_its_height() {
+    let path = "tests/data/scenarios/t3_bolted_stick.toml";
+    let mut sc = Scenario::load(Path::new(path)).unwrap();
+    sc.noise.depth_sigma_mm = 3.0;
+    check_scenario(sc, path, true, 12, 1.0, 1.5);
+}
+
 #[test]
 fn keep_every_zero_is_refused_with_exit_status_2() {
     let o = std::process::Command::new(env!("CARGO_BIN_EXE_teachcell"))

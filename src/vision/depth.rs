@@ -34,17 +34,47 @@ const CUT_MAX_SHARE: f64 = 0.25;
 /// make a cut.
 const CUT_MIN_POINTS: usize = 8;
 
-/// The world height of every pixel of `pixels` that has a depth (pixel index, z).
-pub fn world_heights(cam: &CameraModel, depth: &[f32], pixels: &[u32]) -> Vec<(u32, f64)> {
-    let w = cam.width as usize;
+/// A settled image noisier than this per pixel (mm) has its depths taken as the median of
+/// each pixel's neighbourhood: a mean of one or two frames keeps nearly all of a camera's
+/// noise, and the top face's band of heights would then hold only its upper part.
+pub const SMOOTH_ABOVE_MM: f32 = 0.75;
+
+/// The neighbourhood's half width, pixels: the median of 5 × 5 takes a 3 mm noise under
+/// 1 mm, and keeps a straight edge in place (a corner rounds off by a pixel or so).
+const SMOOTH_RADIUS: usize = 2;
+
+/// The world height of every pixel of `pixels` that has a depth (pixel index, z); with
+/// `smooth`, the depth of each is the median of the readings around it.
+pub fn world_heights(
+    cam: &CameraModel,
+    depth: &[f32],
+    pixels: &[u32],
+    smooth: bool,
+) -> Vec<(u32, f64)> {
+    let (w, h) = (cam.width as usize, cam.height as usize);
+    let mut window = Vec::with_capacity((2 * SMOOTH_RADIUS + 1).pow(2));
     pixels
         .iter()
         .filter_map(|&i| {
-            let z = depth[i as usize];
-            (z > 0.0).then(|| {
-                let (u, v) = ((i as usize % w) as f64, (i as usize / w) as f64);
-                (i, cam.unproject(u, v, z as f64).z)
-            })
+            let i = i as usize;
+            let (u, v) = (i % w, i / w);
+            let z = if smooth && depth[i] > 0.0 {
+                window.clear();
+                let r = SMOOTH_RADIUS;
+                for y in v.saturating_sub(r)..(v + r + 1).min(h) {
+                    for x in u.saturating_sub(r)..(u + r + 1).min(w) {
+                        let d = depth[y * w + x];
+                        if d > 0.0 {
+                            window.push(d);
+                        }
+                    }
+                }
+                let k = window.len() / 2;
+                *window.select_nth_unstable_by(k, f32::total_cmp).1
+            } else {
+                depth[i]
+            };
+            (z > 0.0).then(|| (i as u32, cam.unproject(u as f64, v as f64, z as f64).z))
         })
         .collect()
 }

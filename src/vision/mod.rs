@@ -349,15 +349,9 @@ impl FrontEnd {
         // camera settles on two or three) is noisier than the fixed threshold allows for.
         let depths = reference.depth.as_ref().zip(now.depth.as_ref());
         let depth_thr = depths.map_or(self.config.depth_change_mm, |(a, b)| {
-            let mut floor: Vec<f32> = (0..w * h)
-                .step_by(13)
-                .filter(|&i| a[i] > 0.0 && b[i] > 0.0)
-                .map(|i| (a[i] - b[i]).abs())
-                .collect();
-            let noise = middle(&mut floor).unwrap_or(0.0);
             self.config
                 .depth_change_mm
-                .max(self.config.noise_factor * noise)
+                .max(self.config.noise_factor * depth_noise_floor(a, b))
         });
         let mut mask = Mask::new(w, h);
         for i in 0..w * h {
@@ -432,7 +426,14 @@ impl FrontEnd {
         // With depth, the top face of every AOC pixel and, when the AOC holds surfaces the
         // scene already had, of the rest: both are tried, and the pose that fits best wins.
         let measured = match (&now.depth, self.config.use_depth) {
-            (Some(d), true) => depth::world_heights(&self.camera, d, &pixels),
+            (Some(d), true) => {
+                // Two settled images as noisy as each other: the median |a − b| of normal
+                // noise is 0.674 √2 σ.
+                let sigma = reference.depth.as_ref().map_or(0.0, |r| {
+                    depth_noise_floor(r, d) / (0.674 * std::f32::consts::SQRT_2)
+                });
+                depth::world_heights(&self.camera, d, &pixels, sigma > depth::SMOOTH_ABOVE_MM)
+            }
             _ => Vec::new(),
         };
         let tops: Vec<(Vec<u32>, f64)> = if measured.len() < self.config.min_area {
@@ -594,6 +595,17 @@ fn beyond_noise(diffs: impl Iterator<Item = u32>, base: f32, factor: f32) -> usi
 
 /// The middle value of `v` (the upper one of an even count), reordering it; None when
 /// empty.
+/// The median |a − b| over a sparse sample of the pixels both depth images read: nearly
+/// every pixel is unchanged between two settled images, so this is their noise.
+fn depth_noise_floor(a: &[f32], b: &[f32]) -> f32 {
+    let mut floor: Vec<f32> = (0..a.len().min(b.len()))
+        .step_by(13)
+        .filter(|&i| a[i] > 0.0 && b[i] > 0.0)
+        .map(|i| (a[i] - b[i]).abs())
+        .collect();
+    middle(&mut floor).unwrap_or(0.0)
+}
+
 fn middle(v: &mut [f32]) -> Option<f32> {
     if v.is_empty() {
         return None;
