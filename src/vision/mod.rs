@@ -319,7 +319,13 @@ impl FrontEnd {
     }
 
     /// The area of change between the reference and `now`, as the chosen components.
-    fn area_of_change(&self, reference: &Settled, now: &Settled) -> Vec<Component> {
+    /// `depth_noise`: the two settled images' [`depth_noise_floor`], when both have depth.
+    fn area_of_change(
+        &self,
+        reference: &Settled,
+        now: &Settled,
+        depth_noise: Option<f32>,
+    ) -> Vec<Component> {
         let (w, h) = (self.camera.width as usize, self.camera.height as usize);
         // The light's gain between the two settled images, from a sparse sample.
         let mut ratios: Vec<f32> = (0..w * h)
@@ -348,10 +354,10 @@ impl FrontEnd {
         // Depth the same way: a mean of few frames (a subscriber that fell behind its
         // camera settles on two or three) is noisier than the fixed threshold allows for.
         let depths = reference.depth.as_ref().zip(now.depth.as_ref());
-        let depth_thr = depths.map_or(self.config.depth_change_mm, |(a, b)| {
+        let depth_thr = depth_noise.map_or(self.config.depth_change_mm, |noise| {
             self.config
                 .depth_change_mm
-                .max(self.config.noise_factor * depth_noise_floor(a, b))
+                .max(self.config.noise_factor * noise)
         });
         let mut mask = Mask::new(w, h);
         for i in 0..w * h {
@@ -378,7 +384,12 @@ impl FrontEnd {
 
     fn process(&mut self, now: &Settled, stamp: u64) -> Option<Observation> {
         let reference = self.reference.as_ref()?;
-        let comps = self.area_of_change(reference, now);
+        let depth_noise = reference
+            .depth
+            .as_ref()
+            .zip(now.depth.as_ref())
+            .map(|(a, b)| depth_noise_floor(a, b));
+        let comps = self.area_of_change(reference, now, depth_noise);
         if comps.is_empty() {
             return None;
         }
@@ -429,9 +440,7 @@ impl FrontEnd {
             (Some(d), true) => {
                 // Two settled images as noisy as each other: the median |a − b| of normal
                 // noise is 0.674 √2 σ.
-                let sigma = reference.depth.as_ref().map_or(0.0, |r| {
-                    depth_noise_floor(r, d) / (0.674 * std::f32::consts::SQRT_2)
-                });
+                let sigma = depth_noise.unwrap_or(0.0) / (0.674 * std::f32::consts::SQRT_2);
                 depth::world_heights(&self.camera, d, &pixels, sigma > depth::SMOOTH_ABOVE_MM)
             }
             _ => Vec::new(),
@@ -593,8 +602,6 @@ fn beyond_noise(diffs: impl Iterator<Item = u32>, base: f32, factor: f32) -> usi
     counts[first..].iter().map(|&c| c as usize).sum()
 }
 
-/// The middle value of `v` (the upper one of an even count), reordering it; None when
-/// empty.
 /// The median |a − b| over a sparse sample of the pixels both depth images read: nearly
 /// every pixel is unchanged between two settled images, so this is their noise.
 fn depth_noise_floor(a: &[f32], b: &[f32]) -> f32 {
@@ -606,6 +613,8 @@ fn depth_noise_floor(a: &[f32], b: &[f32]) -> f32 {
     middle(&mut floor).unwrap_or(0.0)
 }
 
+/// The middle value of `v` (the upper one of an even count), reordering it; None when
+/// empty.
 fn middle(v: &mut [f32]) -> Option<f32> {
     if v.is_empty() {
         return None;
