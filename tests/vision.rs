@@ -121,6 +121,18 @@ fn a_noisy_depth_camera_seen_one_frame_in_twelve_puts_every_top_at_its_height() 
     check_scenario(sc, path, true, 12, 1.0, 1.5);
 }
 
+/// The same camera one frame in 24, on t5's washer put exactly onto a washer: the 4 mm
+/// rise is under the depth threshold so noisy a camera needs, and only the broken ring the
+/// colour changes (70 of the hull's 1 639 pixels) was measured. Its top face, from those
+/// scattered points, put the washer 3.31 mm off; the whole hull is measured now.
+#[test]
+fn a_noisy_depth_camera_measures_a_washer_on_a_washer_over_its_whole_ring() {
+    let path = "tests/data/scenarios/t5_washer_trap.toml";
+    let mut sc = Scenario::load(Path::new(path)).unwrap();
+    sc.noise.depth_sigma_mm = 3.0;
+    check_scenario(sc, path, true, 24, 1.0, 1.5);
+}
+
 #[test]
 fn keep_every_zero_is_refused_with_exit_status_2() {
     let o = std::process::Command::new(env!("CARGO_BIN_EXE_teachcell"))

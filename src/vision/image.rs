@@ -288,6 +288,49 @@ pub fn convex_hull(mut pts: Vec<[f64; 2]>) -> Vec<[f64; 2]> {
     hull
 }
 
+/// Indices (v · width + u) of the pixels whose centres lie inside a convex image polygon
+/// (counter-clockwise, as `convex_hull` gives it); none for fewer than three corners.
+pub fn pixels_in_convex(hull: &[[f64; 2]], width: usize, height: usize) -> Vec<u32> {
+    if hull.len() < 3 {
+        return Vec::new();
+    }
+    let (mut u0, mut u1, mut v0, mut v1) = (
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+    );
+    for p in hull {
+        u0 = u0.min(p[0]);
+        u1 = u1.max(p[0]);
+        v0 = v0.min(p[1]);
+        v1 = v1.max(p[1]);
+    }
+    let (u0, u1) = (
+        u0.max(0.0) as usize,
+        (u1.ceil().max(0.0) as usize).min(width),
+    );
+    let (v0, v1) = (
+        v0.max(0.0) as usize,
+        (v1.ceil().max(0.0) as usize).min(height),
+    );
+    let mut out = Vec::new();
+    for v in v0..v1 {
+        for u in u0..u1 {
+            let (x, y) = (u as f64, v as f64);
+            let inside = (0..hull.len()).all(|i| {
+                let a = hull[i];
+                let b = hull[(i + 1) % hull.len()];
+                (b[0] - a[0]) * (y - a[1]) - (b[1] - a[1]) * (x - a[0]) >= 0.0
+            });
+            if inside {
+                out.push((v * width + u) as u32);
+            }
+        }
+    }
+    out
+}
+
 /// Outline points of a pixel set: the outer corners of each row's extreme pixels, so that
 /// the hull bounds the pixels' area rather than their centres.
 pub fn outline_points(pixels: &[u32], width: usize) -> Vec<[f64; 2]> {
@@ -393,6 +436,30 @@ mod tests {
             "angle {}",
             r.angle
         );
+    }
+
+    #[test]
+    fn the_pixels_in_a_convex_hull_are_those_of_the_pixel_set_it_bounds() {
+        // A diamond of pixels, partly over the image's left edge: its hull (from the
+        // outline's corners) holds every pixel of it and none beyond.
+        let (w, h) = (20usize, 12usize);
+        let set: Vec<u32> = (0..h as i32)
+            .flat_map(|v| (0..w as i32).map(move |u| (u, v)))
+            .filter(|&(u, v)| (u - 2).abs() + (v - 6).abs() <= 4)
+            .map(|(u, v)| (v as usize * w + u as usize) as u32)
+            .collect();
+        let hull = convex_hull(outline_points(&set, w));
+        let inside = pixels_in_convex(&hull, w, h);
+        assert!(set.iter().all(|p| inside.contains(p)), "{inside:?}");
+        // The outline's corners bound the pixels' squares, so a pixel beside a slanted
+        // edge may come in: no more than one a row.
+        assert!(
+            inside.len() <= set.len() + h,
+            "{} of {}",
+            inside.len(),
+            set.len()
+        );
+        assert!(pixels_in_convex(&hull[..2], w, h).is_empty());
     }
 
     #[test]

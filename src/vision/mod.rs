@@ -21,8 +21,13 @@ use crate::frames::{CameraModel, FrameView};
 use crate::geometry::Pose;
 use crate::scene::{Scene, ScenePart};
 use classify::{features, Classifier, Recognition};
-use image::{convex_hull, outline_points, proximity_groups, Component, Mask};
+use image::{convex_hull, outline_points, pixels_in_convex, proximity_groups, Component, Mask};
 use pose::{estimate_depth, estimate_rgb, orient_by_centroid, rest_poses, RestPose};
+
+/// Changed pixels under one in this many of their hull's are a broken ring (a part on one
+/// of its own colour), not the part's top: with depth, the whole hull is measured. The ring
+/// of a 4 mm washer on another fills 1 / 20 of its hull; a part seen whole fills nearly all.
+const SPARSE_CHANGE: usize = 4;
 
 /// Tuning of the front end; the defaults suit 640×480 at 30 fps.
 #[derive(Debug, Clone, Copy)]
@@ -408,7 +413,7 @@ impl FrontEnd {
 
         // Heights accumulated under the AOC's outline (parts of the same colour under the
         // new one leave holes in the AOC itself): the surface the part rests on.
-        let inside = self.hull_pixels(&hull_img);
+        let inside = pixels_in_convex(&hull_img, w, self.camera.height as usize);
         let under_px = if inside.is_empty() { &pixels } else { &inside };
         let mut under: Vec<f32> = under_px.iter().map(|&i| self.heights[i as usize]).collect();
         let k = (under.len() * 9 / 10).min(under.len() - 1);
@@ -441,7 +446,14 @@ impl FrontEnd {
                 // Two settled images as noisy as each other: the median |a − b| of normal
                 // noise is 0.674 √2 σ.
                 let sigma = depth_noise.unwrap_or(0.0) / (0.674 * std::f32::consts::SQRT_2);
-                depth::world_heights(&self.camera, d, &pixels, sigma > depth::SMOOTH_ABOVE_MM)
+                // A part stacked on one of its own colour, its rise under the depth
+                // threshold, changes only a broken ring: its top is all of the ring's hull.
+                let measured_px = if pixels.len() * SPARSE_CHANGE < inside.len() {
+                    &inside
+                } else {
+                    &pixels
+                };
+                depth::world_heights(&self.camera, d, measured_px, sigma > depth::SMOOTH_ABOVE_MM)
             }
             _ => Vec::new(),
         };
@@ -515,43 +527,6 @@ impl FrontEnd {
             used_depth,
             stamp_ns: stamp,
         })
-    }
-
-    /// Pixels whose centres lie inside a convex image polygon (counter-clockwise).
-    fn hull_pixels(&self, hull: &[[f64; 2]]) -> Vec<u32> {
-        if hull.len() < 3 {
-            return Vec::new();
-        }
-        let (w, hh) = (self.camera.width as usize, self.camera.height as usize);
-        let (mut u0, mut u1, mut v0, mut v1) = (
-            f64::INFINITY,
-            f64::NEG_INFINITY,
-            f64::INFINITY,
-            f64::NEG_INFINITY,
-        );
-        for p in hull {
-            u0 = u0.min(p[0]);
-            u1 = u1.max(p[0]);
-            v0 = v0.min(p[1]);
-            v1 = v1.max(p[1]);
-        }
-        let (u0, u1) = (u0.max(0.0) as usize, (u1.ceil().max(0.0) as usize).min(w));
-        let (v0, v1) = (v0.max(0.0) as usize, (v1.ceil().max(0.0) as usize).min(hh));
-        let mut out = Vec::new();
-        for v in v0..v1 {
-            for u in u0..u1 {
-                let (x, y) = (u as f64, v as f64);
-                let inside = (0..hull.len()).all(|i| {
-                    let a = hull[i];
-                    let b = hull[(i + 1) % hull.len()];
-                    (b[0] - a[0]) * (y - a[1]) - (b[1] - a[1]) * (x - a[0]) >= 0.0
-                });
-                if inside {
-                    out.push((v * w + u) as u32);
-                }
-            }
-        }
-        out
     }
 
     /// The observed scene (formats.md §2): fixed parts, then every recognised part in the

@@ -6,7 +6,7 @@
 //! directly, and the heights over the whole change help choose the face it rests on.
 
 use super::depth::{flush_points, misfit, restore_cut, MISFIT_PIXELS};
-use super::image::{convex_hull, min_area_rect, Rect};
+use super::image::{convex_hull, min_area_rect, pixels_in_convex, Rect};
 use crate::camsim::Primitive;
 use crate::catalog::{PartType, ShapeKind};
 use crate::frames::CameraModel;
@@ -383,50 +383,32 @@ fn half_turn(rest: &RestPose, pose: &Pose) -> Pose {
     Pose::from_parts(Translation3::from(turned_t), half * pose.rotation)
 }
 
-/// The centroid of the pixel centres inside the convex polygon `poly` that `hidden` does
-/// not hide; None when none is left.
+/// The pixels inside the convex polygon `poly` that `hidden` does not hide.
+fn visible_pixels(
+    poly: &[[f64; 2]],
+    width: usize,
+    height: usize,
+    hidden: &dyn Fn(usize) -> bool,
+) -> Vec<u32> {
+    let mut px = pixels_in_convex(poly, width, height);
+    px.retain(|&i| !hidden(i as usize));
+    px
+}
+
+/// The centroid of `visible_pixels`; None when none is left.
 fn visible_centroid(
     poly: &[[f64; 2]],
     width: usize,
     height: usize,
     hidden: &dyn Fn(usize) -> bool,
 ) -> Option<[f64; 2]> {
-    if poly.len() < 3 {
-        return None;
-    }
-    let (mut u0, mut u1, mut v0, mut v1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
-    for p in poly {
-        u0 = u0.min(p[0]);
-        u1 = u1.max(p[0]);
-        v0 = v0.min(p[1]);
-        v1 = v1.max(p[1]);
-    }
-    let clamp = |x: f64, n: usize| x.clamp(0.0, n.saturating_sub(1) as f64) as usize;
-    let (u0, u1) = (clamp(u0.ceil(), width), clamp(u1.floor(), width));
-    let (v0, v1) = (clamp(v0.ceil(), height), clamp(v1.floor(), height));
-    let inside = |u: f64, v: f64| {
-        let mut sign = 0.0f64;
-        for (k, a) in poly.iter().enumerate() {
-            let b = poly[(k + 1) % poly.len()];
-            let c = (b[0] - a[0]) * (v - a[1]) - (b[1] - a[1]) * (u - a[0]);
-            if c.abs() > 1e-12 {
-                if sign != 0.0 && c.signum() != sign {
-                    return false;
-                }
-                sign = c.signum();
-            }
-        }
-        true
-    };
-    let (mut su, mut sv, mut n) = (0.0, 0.0, 0usize);
-    for v in v0..=v1 {
-        for u in u0..=u1 {
-            if inside(u as f64, v as f64) && !hidden(v * width + u) {
-                su += u as f64;
-                sv += v as f64;
-                n += 1;
-            }
-        }
-    }
-    (n > 0).then(|| [su / n as f64, sv / n as f64])
+    let px = visible_pixels(poly, width, height, hidden);
+    let (su, sv) = px.iter().fold((0.0, 0.0), |(su, sv), &i| {
+        (
+            su + (i as usize % width) as f64,
+            sv + (i as usize / width) as f64,
+        )
+    });
+    let n = px.len() as f64;
+    (!px.is_empty()).then(|| [su / n, sv / n])
 }
