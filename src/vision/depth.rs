@@ -37,15 +37,43 @@ const CUT_MIN_POINTS: usize = 8;
 /// A settled image noisier than this per pixel (mm) has its depths taken as the median of
 /// each pixel's neighbourhood: a mean of one or two frames keeps nearly all of a camera's
 /// noise, and the top face's band of heights would then hold only its upper part.
-pub const SMOOTH_ABOVE_MM: f32 = 0.75;
+const SMOOTH_ABOVE_MM: f32 = 0.75;
 
 /// The neighbourhood's half width, pixels: the median of 5 × 5 takes a 3 mm noise under
 /// 1 mm, and keeps a straight edge in place (a corner rounds off by a pixel or so).
 const SMOOTH_RADIUS: usize = 2;
 
+/// Changed pixels under one in this many of their hull's are a broken ring (a part on one
+/// of its own colour), not the part's top: with depth, the whole hull is measured. The ring
+/// of a 4 mm washer on another fills 1 / 20 of its hull; a part seen whole fills nearly all.
+const SPARSE_CHANGE: usize = 4;
+
+/// The world heights of a change (`world_heights`): of its changed pixels, or of their
+/// whole hull (`hull`) where they are a broken ring. `noise` is the two settled images'
+/// `depth_noise_floor`: above `SMOOTH_ABOVE_MM` of noise a pixel, depths are smoothed.
+pub fn measure(
+    cam: &CameraModel,
+    depth: &[f32],
+    changed: &[u32],
+    hull: &[u32],
+    noise: Option<f32>,
+) -> Vec<(u32, f64)> {
+    // Two settled images as noisy as each other: the median |a − b| of normal noise is
+    // 0.674 √2 σ.
+    let sigma = noise.unwrap_or(0.0) / (0.674 * std::f32::consts::SQRT_2);
+    // A part stacked on one of its own colour, its rise under the depth threshold, changes
+    // only a broken ring: its top is all of the ring's hull.
+    let pixels = if changed.len() * SPARSE_CHANGE < hull.len() {
+        hull
+    } else {
+        changed
+    };
+    world_heights(cam, depth, pixels, sigma > SMOOTH_ABOVE_MM)
+}
+
 /// The world height of every pixel of `pixels` that has a depth (pixel index, z); with
 /// `smooth`, the depth of each is the median of the readings around it.
-pub fn world_heights(
+fn world_heights(
     cam: &CameraModel,
     depth: &[f32],
     pixels: &[u32],

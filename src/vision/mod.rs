@@ -22,12 +22,7 @@ use crate::geometry::Pose;
 use crate::scene::{Scene, ScenePart};
 use classify::{features, Classifier, Recognition};
 use image::{convex_hull, outline_points, pixels_in_convex, proximity_groups, Component, Mask};
-use pose::{estimate_depth, estimate_rgb, orient_by_centroid, rest_poses, RestPose};
-
-/// Changed pixels under one in this many of their hull's are a broken ring (a part on one
-/// of its own colour), not the part's top: with depth, the whole hull is measured. The ring
-/// of a 4 mm washer on another fills 1 / 20 of its hull; a part seen whole fills nearly all.
-const SPARSE_CHANGE: usize = 4;
+use pose::{estimate_depth, estimate_rgb, orient_by_centroid, part_shape, PartShape};
 
 /// Tuning of the front end; the defaults suit 640×480 at 30 fps.
 #[derive(Debug, Clone, Copy)]
@@ -121,7 +116,7 @@ pub struct FrontEnd {
     catalog: Catalog,
     classifier: Classifier,
     class_to_type: Vec<Option<usize>>,
-    rests: Vec<Vec<RestPose>>,
+    shapes: Vec<PartShape>,
     config: VisionConfig,
     fixed: Vec<ScenePart>,
     /// The samples of the frame after the last motion, which later frames are compared with.
@@ -158,14 +153,14 @@ impl FrontEnd {
             .iter()
             .map(|t| catalog.type_index(t))
             .collect();
-        let rests = catalog.types.iter().map(rest_poses).collect();
+        let shapes = catalog.types.iter().map(part_shape).collect();
         let n = camera.width as usize * camera.height as usize;
         FrontEnd {
             camera,
             catalog,
             classifier,
             class_to_type,
-            rests,
+            shapes,
             config,
             fixed,
             anchor: Samples::default(),
@@ -442,19 +437,7 @@ impl FrontEnd {
         // With depth, the top face of every AOC pixel and, when the AOC holds surfaces the
         // scene already had, of the rest: both are tried, and the pose that fits best wins.
         let measured = match (&now.depth, self.config.use_depth) {
-            (Some(d), true) => {
-                // Two settled images as noisy as each other: the median |a − b| of normal
-                // noise is 0.674 √2 σ.
-                let sigma = depth_noise.unwrap_or(0.0) / (0.674 * std::f32::consts::SQRT_2);
-                // A part stacked on one of its own colour, its rise under the depth
-                // threshold, changes only a broken ring: its top is all of the ring's hull.
-                let measured_px = if pixels.len() * SPARSE_CHANGE < inside.len() {
-                    &inside
-                } else {
-                    &pixels
-                };
-                depth::world_heights(&self.camera, d, measured_px, sigma > depth::SMOOTH_ABOVE_MM)
-            }
+            (Some(d), true) => depth::measure(&self.camera, d, &pixels, &inside, depth_noise),
             _ => Vec::new(),
         };
         let tops: Vec<(Vec<u32>, f64)> = if measured.len() < self.config.min_area {
@@ -478,7 +461,7 @@ impl FrontEnd {
                     .iter()
                     .filter_map(|(top_px, h_top)| {
                         let outline = outline_points(top_px, w);
-                        estimate_depth(&self.camera, &self.rests[t], &outline, *h_top, &measured)
+                        estimate_depth(&self.camera, &self.shapes[t], &outline, *h_top, &measured)
                             .map(|(p, rest, cost)| (p, rest, cost, *h_top))
                     })
                     .min_by(|a, b| a.2.total_cmp(&b.2));
@@ -488,7 +471,7 @@ impl FrontEnd {
                 }
             }
             (Some(t), None) => {
-                match estimate_rgb(&self.camera, &self.rests[t], &hull_img, &supports) {
+                match estimate_rgb(&self.camera, &self.shapes[t], &hull_img, &supports) {
                     Some((p, rest, h, h_seat)) => (Some((p, rest, h_seat)), h),
                     None => (None, h_support),
                 }
@@ -496,8 +479,17 @@ impl FrontEnd {
             (None, Some(h_top)) => (None, h_top),
             (None, None) => (None, h_support),
         };
-        let pose = estimate.map(|(p, rest, h_seat)| {
-            orient_by_centroid(&self.camera, rest, p, seen, h_seat, &hidden_above(h_top))
+        let pose = estimate.zip(type_index).map(|((p, rest, h_seat), t)| {
+            let shape = &self.shapes[t];
+            orient_by_centroid(
+                &self.camera,
+                shape,
+                rest,
+                p,
+                seen,
+                h_seat,
+                &hidden_above(h_top),
+            )
         });
         if type_index.is_some() || depth_top.is_some() {
             for &i in &inside {
@@ -510,7 +502,7 @@ impl FrontEnd {
         let sigma_t = (if used_depth { 1.0 } else { 2.0 }) * mm_per_px.max(0.25);
         let half_len = type_index
             .map(|t| {
-                let e = self.rests[t][0].footprint;
+                let e = self.shapes[t].rests[0].footprint;
                 ((e[1] - e[0]).max(e[3] - e[2]) / 2.0).max(1.0)
             })
             .unwrap_or(10.0);

@@ -26,10 +26,17 @@ pub struct RestPose {
     /// Top and seat heights relative to the part origin, rest frame.
     pub top_z: f64,
     pub seat_z: f64,
-    /// Outline points of the shapes, part frame (box corners, cylinder rims).
+}
+
+/// A type's rest poses and, once for all of them, its shapes in the part frame.
+#[derive(Debug, Clone)]
+pub struct PartShape {
+    /// The six axis-up rest poses (+z first, the catalogue's natural one).
+    pub rests: Vec<RestPose>,
+    /// Outline points of the shapes (box corners, cylinder rims).
     pub points: Vec<Point3<f64>>,
-    /// The shapes as ray-castable solids, part frame: what a depth camera would see of the
-    /// part at a pose.
+    /// The shapes as ray-castable solids: what a depth camera would see of the part at a
+    /// pose.
     pub solids: Vec<Primitive>,
 }
 
@@ -82,8 +89,8 @@ fn extents<'a>(pts: impl Iterator<Item = &'a Point3<f64>>) -> [f64; 4] {
     e
 }
 
-/// The six axis-up rest poses of a type (+z first, the catalogue's natural one).
-pub fn rest_poses(ty: &PartType) -> Vec<RestPose> {
+/// A type's six axis-up rest poses and its shapes.
+pub fn part_shape(ty: &PartType) -> PartShape {
     let per_shape = shape_points(ty);
     let ups = [
         Vector3::z(),
@@ -93,7 +100,8 @@ pub fn rest_poses(ty: &PartType) -> Vec<RestPose> {
         Vector3::y(),
         -Vector3::y(),
     ];
-    ups.iter()
+    let rests = ups
+        .iter()
         .map(|a| {
             let rotation = UnitQuaternion::rotation_between(a, &Vector3::z())
                 .unwrap_or_else(|| UnitQuaternion::from_axis_angle(&Vector3::x_axis(), PI));
@@ -136,11 +144,14 @@ pub fn rest_poses(ty: &PartType) -> Vec<RestPose> {
                 top_face: extents(top_shapes.iter()),
                 top_z,
                 seat_z,
-                points: per_shape.iter().flatten().cloned().collect(),
-                solids: Primitive::of_part(ty, &Pose::identity(), 0),
             }
         })
-        .collect()
+        .collect();
+    PartShape {
+        rests,
+        points: per_shape.iter().flatten().cloned().collect(),
+        solids: Primitive::of_part(ty, &Pose::identity(), 0),
+    }
 }
 
 fn dims(e: &[f64; 4]) -> (f64, f64, f64) {
@@ -195,11 +206,12 @@ const UNNATURAL_REST_MM: f64 = 2.0;
 /// The silhouette of the part at `pose` in the image, parts under `h_support` hidden.
 fn predicted_silhouette(
     cam: &CameraModel,
-    rest: &RestPose,
+    shape: &PartShape,
     pose: &Pose,
     h_support: f64,
 ) -> Vec<[f64; 2]> {
-    rest.points
+    shape
+        .points
         .iter()
         .filter_map(|p| {
             let mut w = pose * p;
@@ -213,7 +225,7 @@ fn predicted_silhouette(
 /// the convex outline of its area of change in the image.
 pub fn estimate_rgb<'a>(
     cam: &CameraModel,
-    rests: &'a [RestPose],
+    shape: &'a PartShape,
     hull: &[[f64; 2]],
     supports: &[f64],
 ) -> Option<(Pose, &'a RestPose, f64, f64)> {
@@ -222,12 +234,12 @@ pub fn estimate_rgb<'a>(
     // best wins (the natural face and the usual support by a small preference).
     let mut best: Option<(f64, Pose, &RestPose, f64, f64)> = None;
     for (j, &h_support) in supports.iter().enumerate() {
-        for (k, rest) in rests.iter().enumerate() {
+        for (k, rest) in shape.rests.iter().enumerate() {
             let h_top = h_support + rest.height();
             let Some(r0) = rect_on_plane(cam, hull, h_top) else {
                 continue;
             };
-            let (pose, rp) = fit_silhouette(cam, rest, &r0, h_support, h_top);
+            let (pose, rp) = fit_silhouette(cam, shape, rest, &r0, h_support, h_top);
             let Some(rp) = rp else { continue };
             let prefer =
                 if k == 0 { 0.0 } else { UNNATURAL_REST_MM } + if j == 0 { 0.0 } else { 0.5 };
@@ -245,6 +257,7 @@ pub fn estimate_rgb<'a>(
 /// predicted rectangle.
 fn fit_silhouette(
     cam: &CameraModel,
+    shape: &PartShape,
     rest: &RestPose,
     r0: &Rect,
     h_support: f64,
@@ -259,7 +272,7 @@ fn fit_silhouette(
     let mut pose = pose_from_rect(rest, &rest.footprint, r0, h_top);
     let mut last = None;
     for _ in 0..6 {
-        let pred = predicted_silhouette(cam, rest, &pose, h_support);
+        let pred = predicted_silhouette(cam, shape, &pose, h_support);
         let Some(rp) = rect_on_plane(cam, &pred, h_top) else {
             break;
         };
@@ -290,7 +303,7 @@ fn fit_silhouette(
 /// top, but a lying head is curved.
 pub fn estimate_depth<'a>(
     cam: &CameraModel,
-    rests: &'a [RestPose],
+    shape: &'a PartShape,
     top_outline: &[[f64; 2]],
     h_top: f64,
     measured: &[(u32, f64)],
@@ -303,7 +316,7 @@ pub fn estimate_depth<'a>(
         .copied()
         .collect();
     let mut best: Option<(f64, Pose, &RestPose)> = None;
-    for (k, rest) in rests.iter().enumerate() {
+    for (k, rest) in shape.rests.iter().enumerate() {
         let (l, s, _) = dims(&rest.top_face);
         let r = restore_cut(&r, l, s, &flush);
         let unnatural = if k == 0 { 0.0 } else { UNNATURAL_REST_MM };
@@ -314,9 +327,9 @@ pub fn estimate_depth<'a>(
         }
         let pose = pose_from_rect(rest, &rest.top_face, &r, h_top);
         // The rectangle leaves the half turn open; either may be the one the heights fit.
-        let heights = misfit(cam, &rest.solids, &pose, &sample).min(misfit(
+        let heights = misfit(cam, &shape.solids, &pose, &sample).min(misfit(
             cam,
-            &rest.solids,
+            &shape.solids,
             &half_turn(rest, &pose),
             &sample,
         ));
@@ -350,6 +363,7 @@ fn polygon_centroid(poly: &[[f64; 2]]) -> Option<[f64; 2]> {
 /// change could not show it either.
 pub fn orient_by_centroid(
     cam: &CameraModel,
+    shape: &PartShape,
     rest: &RestPose,
     pose: Pose,
     seen: [f64; 2],
@@ -358,7 +372,7 @@ pub fn orient_by_centroid(
 ) -> Pose {
     let turned = half_turn(rest, &pose);
     let miss = |p: &Pose| {
-        let pred = convex_hull(predicted_silhouette(cam, rest, p, h_support));
+        let pred = convex_hull(predicted_silhouette(cam, shape, p, h_support));
         visible_centroid(&pred, cam.width as usize, cam.height as usize, hidden)
             .or_else(|| polygon_centroid(&pred))
             .map(|c| (c[0] - seen[0]).hypot(c[1] - seen[1]))

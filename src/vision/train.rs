@@ -3,7 +3,7 @@
 //! noise; the features are taken from exactly the pixels the part covers.
 
 use super::classify::{features, Classifier, FEATURES};
-use super::pose::rest_poses;
+use super::pose::part_shape;
 use crate::camsim::{cast_static, Primitive, Rays, Shading};
 use crate::catalog::Catalog;
 use crate::frames::CameraModel;
@@ -24,7 +24,7 @@ pub fn training_samples(
     let rays = Rays::new(camera);
     let mut out = Vec::new();
     for (t, ty) in catalog.types.iter().enumerate() {
-        let rests = rest_poses(ty);
+        let rests = part_shape(ty).rests;
         for j in 0..per_type {
             // Mostly the natural face down, sometimes another.
             let rest = if j % 4 == 3 {
