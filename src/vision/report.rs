@@ -300,9 +300,12 @@ pub fn format_summary(reports: &[ScenarioReport]) -> String {
         .collect();
     let max = |v: &[f64]| v.iter().copied().fold(0.0, f64::max);
     format!(
-        "summary: {} scenarios, {} parts, {detected} detected, {right} classified right, {spurious} spurious\n\
+        "summary: {} scenarios, {} parts, {detected} detected, {right} classified right, \
+         {spurious} spurious\n\
          initial pose error: median {:.2} mm {:.2} deg, max {:.2} mm {:.2} deg\n\
-         feed per frame: settled unchanged median {:.3} ms ({} frames); any frame without a change median {:.3} ms, max {:.3} ms ({} frames); settled change median {:.3} ms, max {:.3} ms ({} frames)\n",
+         feed per frame: settled unchanged median {:.3} ms ({} frames); \
+         any frame without a change median {:.3} ms, max {:.3} ms ({} frames); \
+         settled change median {:.3} ms, max {:.3} ms ({} frames)\n",
         reports.len(),
         parts.len(),
         median(&et),
