@@ -133,6 +133,83 @@ fn a_noisy_depth_camera_measures_a_washer_on_a_washer_over_its_whole_ring() {
     check_scenario(sc, path, true, 24, 1.0, 1.5);
 }
 
+/// The first frame's depths (mm, 0 = no reading) of t2 with no depth noise and the given
+/// share of its depth-edge pixels flying and dropped out.
+fn first_depths(flying: f64, dropout: f64) -> (Vec<u16>, usize) {
+    use teachcell::camsim::CamSim;
+    use teachcell::frames::validate;
+    let mut sc = Scenario::load(Path::new("tests/data/scenarios/t2_cube_tower.toml")).unwrap();
+    sc.noise.depth_sigma_mm = 0.0;
+    sc.noise.depth_flying = flying;
+    sc.noise.depth_dropout = dropout;
+    let mut sim = CamSim::new(sc, false);
+    let mut buf = vec![0; sim.payload_len()];
+    let h = sim.render_next(&mut buf);
+    let f = validate(&h, &buf).unwrap();
+    let w = f.width();
+    let z = (0..f.height())
+        .flat_map(|v| (0..w).map(move |u| (u, v)))
+        .map(|(u, v)| f.depth_at(u, v).unwrap())
+        .collect();
+    (z, w)
+}
+
+/// camsim's depth-edge artefacts: a flying pixel reads between the surface it sees and the
+/// one across the edge beside it, a dropped one reads nothing, and no pixel off an edge
+/// changes. The base plate's holes and rim are the edges of t2's first frame.
+#[test]
+fn camsim_corrupts_only_depth_edges_flying_between_the_two_surfaces() {
+    let (clean, w) = first_depths(0.0, 0.0);
+    let h = clean.len() / w;
+    let around = |i: usize| {
+        let (u, v) = (i % w, i / w);
+        let n = [(u > 0).then(|| i - 1), (u + 1 < w).then(|| i + 1)]
+            .into_iter()
+            .chain([(v > 0).then(|| i - w), (v + 1 < h).then(|| i + w)])
+            .flatten()
+            .filter(|&j| clean[j] != 0);
+        n.map(|j| clean[j]).collect::<Vec<_>>()
+    };
+    let on_edge = |i: usize| around(i).iter().any(|&z| z.abs_diff(clean[i]) > 5);
+    for (flying, dropout) in [(1.0, 0.0), (0.0, 1.0)] {
+        let (z, _) = first_depths(flying, dropout);
+        let changed: Vec<usize> = (0..z.len()).filter(|&i| z[i] != clean[i]).collect();
+        assert!(changed.len() > 100, "{} pixels changed", changed.len());
+        for &i in &changed {
+            assert!(on_edge(i), "pixel {i} off every edge changed");
+            if dropout > 0.0 {
+                assert_eq!(z[i], 0, "pixel {i}");
+            } else {
+                let nb = around(i);
+                let lo = nb.iter().copied().chain([clean[i]]).min().unwrap();
+                let hi = nb.iter().copied().chain([clean[i]]).max().unwrap();
+                assert!(
+                    lo <= z[i] && z[i] <= hi,
+                    "pixel {i}: {} outside {lo}..{hi}",
+                    z[i]
+                );
+            }
+        }
+    }
+}
+
+/// A depth camera whose every pixel on a depth edge is corrupted (half read between the
+/// two surfaces, anew each frame, half read nothing): the samples on edges moved in every
+/// frame, so the scene never settled after its first still image and no part was seen.
+/// A depth now counts as moved, or changed, only outside the surfaces read around it.
+#[test]
+fn a_depth_camera_with_flying_and_missing_edge_pixels_sees_every_part() {
+    for path in [
+        "tests/data/scenarios/t2_cube_tower.toml",
+        "tests/data/scenarios/t3_bolted_stick.toml",
+    ] {
+        let mut sc = Scenario::load(Path::new(path)).unwrap();
+        sc.noise.depth_flying = 0.5;
+        sc.noise.depth_dropout = 0.5;
+        check_scenario(sc, path, true, 1, 1.0, 1.5);
+    }
+}
+
 #[test]
 fn keep_every_zero_is_refused_with_exit_status_2() {
     let o = std::process::Command::new(env!("CARGO_BIN_EXE_teachcell"))
@@ -330,4 +407,21 @@ fn scenario_errors_name_file_and_field() {
         err.contains("part[0].type") && err.contains("cone"),
         "{err}"
     );
+    let noise = |extra: &str| {
+        let t = text.replace(
+            "depth_sigma_mm = 1.0",
+            &format!("depth_sigma_mm = 1.0\n{extra}"),
+        );
+        assert_ne!(t, text, "test edit applied");
+        Scenario::parse(&t, "s.toml", Path::new("tests/data/scenarios"), None)
+            .unwrap_err()
+            .to_string()
+    };
+    let err = noise("depth_flying = 1.5");
+    assert!(
+        err.contains("noise.depth_flying") && err.contains("1.5"),
+        "{err}"
+    );
+    let err = noise("depth_flying = 0.6\ndepth_dropout = 0.6");
+    assert!(err.contains("noise.depth_dropout"), "{err}");
 }

@@ -363,15 +363,34 @@ impl CamSim {
             }
         }
         if self.scenario.depth {
+            let (fly, drop) = (
+                self.scenario.noise.depth_flying,
+                self.scenario.noise.depth_dropout,
+            );
+            let surface = |u: usize, v: usize| {
+                let i = v * w + u;
+                if in_rect(u, v) {
+                    self.dyn_layer.depth[i]
+                } else {
+                    self.static_layer.depth[i]
+                }
+            };
             for v in 0..h {
-                let row_dyn = v >= rect.v0 && v < rect.v1;
                 for u in 0..w {
                     let i = v * w + u;
-                    let z = if row_dyn && in_rect(u, v) {
-                        self.dyn_layer.depth[i]
-                    } else {
-                        self.static_layer.depth[i]
-                    };
+                    let mut z = surface(u, v);
+                    // Only a scenario that asks for edge artefacts draws for them, so that
+                    // every other keeps its frames to the bit.
+                    if fly + drop > 0.0 && z.is_finite() {
+                        if let Some(zn) = edge_neighbour(&surface, u, v, w, h, z) {
+                            let r = unit(rng.next());
+                            if r < fly {
+                                z += unit(rng.next()) * (zn - z);
+                            } else if r < fly + drop {
+                                z = f64::NAN;
+                            }
+                        }
+                    }
                     let mm = if z.is_finite() {
                         (z as f32 + ds * self.gauss[next_idx(&mut rng)])
                             .round()
@@ -397,6 +416,45 @@ impl CamSim {
 
 fn placement_ms(t: &Timing) -> f64 {
     t.approach_ms + t.dwell_ms + t.retreat_ms + t.still_ms
+}
+
+/// The depth of the 4-neighbour of (u, v) whose surface is farthest from `z`, when that is
+/// over `EDGE_MM` (a neighbour with no surface, beyond the table, counts as none).
+fn edge_neighbour(
+    surface: &dyn Fn(usize, usize) -> f64,
+    u: usize,
+    v: usize,
+    w: usize,
+    h: usize,
+    z: f64,
+) -> Option<f64> {
+    let mut best: Option<f64> = None;
+    let mut look = |zn: f64| {
+        if zn.is_finite()
+            && (zn - z).abs() > scenario::EDGE_MM
+            && best.is_none_or(|b| (zn - z).abs() > (b - z).abs())
+        {
+            best = Some(zn);
+        }
+    };
+    if u > 0 {
+        look(surface(u - 1, v));
+    }
+    if u + 1 < w {
+        look(surface(u + 1, v));
+    }
+    if v > 0 {
+        look(surface(u, v - 1));
+    }
+    if v + 1 < h {
+        look(surface(u, v + 1));
+    }
+    best
+}
+
+/// A uniform number in [0, 1) from 53 random bits.
+fn unit(bits: u64) -> f64 {
+    (bits >> 11) as f64 / (1u64 << 53) as f64
 }
 
 /// xorshift64*: fast and good enough for sensor noise.

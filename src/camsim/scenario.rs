@@ -71,9 +71,21 @@ pub struct Noise {
     /// Standard deviation of the depth noise, mm (before rounding to whole mm).
     #[serde(default = "d_depth_sigma")]
     pub depth_sigma_mm: f64,
+    /// Share of the pixels at a depth edge (a neighbour over `EDGE_MM` nearer or farther)
+    /// that read a depth between the two surfaces, as a time-of-flight camera's mixed
+    /// returns do ("flying pixels").
+    #[serde(default)]
+    pub depth_flying: f64,
+    /// Share of the pixels at a depth edge that read no depth at all, as a stereo camera's
+    /// do where one eye is occluded.
+    #[serde(default)]
+    pub depth_dropout: f64,
     #[serde(default)]
     pub seed: u64,
 }
+
+/// A pixel is at a depth edge when a neighbour's surface is this much nearer or farther, mm.
+pub const EDGE_MM: f64 = 5.0;
 fn d_rgb_sigma() -> f64 {
     2.0
 }
@@ -85,6 +97,8 @@ impl Default for Noise {
         Noise {
             rgb_sigma: d_rgb_sigma(),
             depth_sigma_mm: d_depth_sigma(),
+            depth_flying: 0.0,
+            depth_dropout: 0.0,
             seed: 0,
         }
     }
@@ -253,6 +267,17 @@ impl Scenario {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(fail(format!("{name}: must be a number >= 0, got {v}")));
             }
+        }
+        let (fly, drop) = (raw.noise.depth_flying, raw.noise.depth_dropout);
+        for (name, v) in [("noise.depth_flying", fly), ("noise.depth_dropout", drop)] {
+            if !(v.is_finite() && (0.0..=1.0).contains(&v)) {
+                return Err(fail(format!("{name}: must be in [0, 1], got {v}")));
+            }
+        }
+        if fly + drop > 1.0 {
+            return Err(fail(format!(
+                "noise.depth_dropout: with noise.depth_flying must be at most 1, got {fly} + {drop}"
+            )));
         }
         if raw.lighting.light_dir.iter().all(|v| *v == 0.0) {
             return Err(fail("lighting.light_dir: must not be zero".into()));

@@ -10,6 +10,7 @@
 pub mod classify;
 mod depth;
 pub mod image;
+mod motion;
 pub mod pose;
 pub mod reference;
 pub mod report;
@@ -22,6 +23,7 @@ use crate::geometry::Pose;
 use crate::scene::{Scene, ScenePart};
 use classify::{features, Classifier, Recognition};
 use image::{convex_hull, outline_points, pixels_in_convex, proximity_groups, Component, Mask};
+use motion::{between_around, Samples};
 use pose::{estimate_depth, estimate_rgb, orient_by_centroid, part_shape, PartShape};
 
 /// Tuning of the front end; the defaults suit 640×480 at 30 fps.
@@ -92,14 +94,6 @@ pub struct Observation {
     pub used_depth: bool,
     /// Stamp of the settled frame that showed it.
     pub stamp_ns: u64,
-}
-
-/// Sparse samples of one frame, for motion: RGB triples, and depth in mm (0 = no reading;
-/// empty when depth is not used).
-#[derive(Debug, Clone, Default)]
-struct Samples {
-    rgb: Vec<u8>,
-    depth: Vec<u16>,
 }
 
 /// A settled image: the mean of the still frames.
@@ -206,6 +200,7 @@ impl FrontEnd {
             || self.moving(&now);
         if moved || self.still_since_ns.is_none_or(|s| stamp < s) {
             self.anchor = now;
+            self.anchor.depth_range = self.depth_ranges(frame);
             self.still_since_ns = Some(stamp);
             self.settled = false;
             self.acc_n = 0;
@@ -228,50 +223,6 @@ impl FrontEnd {
             self.observations.push(o.clone());
         }
         obs
-    }
-
-    /// Whether the samples moved from the anchor's: more than `motion_samples` of them by
-    /// more than the motion threshold, in colour or (when used) in depth. Each threshold
-    /// rises with the noise of two single frames: nearly every sample shows none of the
-    /// hand, so the median difference is noise, and a fixed threshold under the tail of a
-    /// noisier camera's would see motion in every frame and never let the scene settle.
-    /// Depth sees a hand whatever its colour against the table: a threshold risen with
-    /// colour noise can miss the last frame of a hand leaving the view, and that one frame
-    /// in the mean is a change of depth.
-    fn moving(&self, now: &Samples) -> bool {
-        let c = &self.config;
-        let rgb = now
-            .rgb
-            .chunks_exact(3)
-            .zip(self.anchor.rgb.chunks_exact(3))
-            .map(|(a, b)| (0..3).map(|i| a[i].abs_diff(b[i]) as u32).sum());
-        let depth = now
-            .depth
-            .iter()
-            .zip(&self.anchor.depth)
-            .filter(|(a, b)| **a != 0 && **b != 0)
-            .map(|(a, b)| a.abs_diff(*b) as u32);
-        beyond_noise(rgb, c.motion_threshold as f32, c.noise_factor) > c.motion_samples
-            || beyond_noise(depth, c.depth_motion_mm, c.noise_factor) > c.motion_samples
-    }
-
-    /// Every `grid_step`-th pixel's colour, and its depth when depth is used.
-    fn samples(&self, f: &FrameView) -> Samples {
-        let s = self.config.grid_step;
-        let n = (f.width() / s + 1) * (f.height() / s + 1);
-        let mut rgb = Vec::with_capacity(3 * n);
-        let mut depth = Vec::new();
-        let with_depth = self.config.use_depth && f.depth.is_some();
-        for v in (s / 2..f.height()).step_by(s) {
-            let row = v * f.header.rgb_stride as usize;
-            for u in (s / 2..f.width()).step_by(s) {
-                rgb.extend_from_slice(&f.rgb[row + 3 * u..row + 3 * u + 3]);
-                if with_depth {
-                    depth.push(f.depth_at(u, v).unwrap_or(0));
-                }
-            }
-        }
-        Samples { rgb, depth }
     }
 
     fn accumulate(&mut self, f: &FrameView) {
@@ -363,7 +314,11 @@ impl FrontEnd {
         for i in 0..w * h {
             let mut changed = diff(i) > thr;
             if let Some((a, b)) = depths {
-                if a[i] > 0.0 && b[i] > 0.0 && (a[i] - b[i]).abs() > depth_thr {
+                if a[i] > 0.0
+                    && b[i] > 0.0
+                    && (a[i] - b[i]).abs() > depth_thr
+                    && !between_around(a, w, h, i, b[i], self.config.depth_change_mm)
+                {
                     changed = true;
                 }
             }
@@ -544,29 +499,6 @@ impl FrontEnd {
         }
         Scene { parts }
     }
-}
-
-/// How many of `diffs` exceed `base`, or `factor` times their median when that is higher.
-/// Counted in a histogram (no sort, no allocation: it runs on every frame); differences
-/// past its last bin count as that bin, which only a median over 170 would reach.
-fn beyond_noise(diffs: impl Iterator<Item = u32>, base: f32, factor: f32) -> usize {
-    const BINS: usize = 1024;
-    let mut counts = [0u32; BINS];
-    let mut n = 0;
-    for d in diffs {
-        counts[(d as usize).min(BINS - 1)] += 1;
-        n += 1;
-    }
-    let mut below = 0;
-    let Some(median) = counts.iter().position(|&c| {
-        below += c;
-        below > n / 2
-    }) else {
-        return 0;
-    };
-    let t = base.max(factor * median as f32);
-    let first = (t.floor() as usize + 1).min(BINS);
-    counts[first..].iter().map(|&c| c as usize).sum()
 }
 
 /// The median |a − b| over a sparse sample of the pixels both depth images read: nearly
