@@ -17,8 +17,8 @@ pub(super) const EDGE_REACH: usize = 2;
 pub(super) struct Samples {
     pub(super) rgb: Vec<u8>,
     pub(super) depth: Vec<u16>,
-    /// Of the anchor only: the least and greatest depth read around each sample (3 × 3
-    /// pixels; (0, 0) where none is). A time-of-flight camera's pixel on a depth edge reads
+    /// Of the anchor only: the least and greatest depth read around each sample (`EDGE_REACH`
+    /// pixels each way; (0, 0) where none is). A time-of-flight camera's pixel on a depth edge reads
     /// anywhere between the two surfaces, anew each frame; within this range it is no
     /// motion.
     pub(super) depth_range: Vec<(u16, u16)>,
@@ -60,7 +60,7 @@ impl FrontEnd {
     }
 
     /// Around every `grid_step`-th pixel (as `samples` takes them), the range of the depths
-    /// read in its 3 × 3 neighbourhood; empty when depth is not used.
+    /// read within `EDGE_REACH` pixels of it; empty when depth is not used.
     pub(super) fn depth_ranges(&self, f: &FrameView) -> Vec<(u16, u16)> {
         let (s, w, h) = (self.config.grid_step, f.width(), f.height());
         let mut out = Vec::new();
