@@ -17,10 +17,10 @@ pub(super) const EDGE_REACH: usize = 2;
 pub(super) struct Samples {
     pub(super) rgb: Vec<u8>,
     pub(super) depth: Vec<u16>,
-    /// Of the anchor only: the least and greatest depth read around each sample (`EDGE_REACH`
-    /// pixels each way; (0, 0) where none is). A time-of-flight camera's pixel on a depth edge reads
-    /// anywhere between the two surfaces, anew each frame; within this range it is no
-    /// motion.
+    /// Of the anchor only: the least and greatest depth read around each sample
+    /// (`EDGE_REACH` pixels each way; (0, 0) where none is). A time-of-flight camera's
+    /// pixel on a depth edge reads anywhere between the two surfaces, anew each frame;
+    /// within this range it is no motion.
     pub(super) depth_range: Vec<(u16, u16)>,
 }
 
