@@ -2,7 +2,9 @@
 //! hands every frame, borrowed from shared memory, to the vision front end, and passes each
 //! part the front end sees added to the main loop. The main loop restarts the front end
 //! when the table changes by other means (a new demonstration, an undo, a resume), giving
-//! it the parts already there so that heights under a new part are right.
+//! it the parts already there so that heights under a new part are right. A new
+//! demonstration also brings the catalogue, classifier and fixed parts as last loaded, so
+//! that a reload takes effect without a restart.
 //!
 //! The front end's reference image is kept in `vision/ref-<tag>.bin` of the state
 //! directory each time it takes one that the journal will name (a part seen, or the table
@@ -50,19 +52,26 @@ pub enum CameraEvent {
 }
 
 /// Start the front end afresh with these parts on the table (besides the fixed ones),
-/// measuring the next change against the kept reference image `reference` if given.
+/// measuring the next change against the kept reference image `reference` if given, and
+/// knowing the parts as `known` says from now on when given.
 pub struct Restart {
     pub placed: Vec<(usize, Pose)>,
     pub reference: Option<String>,
+    pub known: Option<Known>,
+}
+
+/// What the front end knows of the parts; `placed` type indices are into `catalog`.
+pub struct Known {
+    pub catalog: Catalog,
+    pub classifier: Classifier,
+    pub fixed: Vec<ScenePart>,
+    pub table_z: f64,
 }
 
 pub struct CameraSetup {
     pub camera: String,
     pub model: CameraModel,
-    pub catalog: Catalog,
-    pub classifier: Classifier,
-    pub fixed: Vec<ScenePart>,
-    pub table_z: f64,
+    pub known: Known,
     /// Where reference images are kept (`<state_dir>/vision`).
     pub reference_dir: PathBuf,
     /// Copy out the settled frame of each observation for the live view.
@@ -116,26 +125,27 @@ impl CameraSetup {
     }
 
     fn front_end(&self, placed: &[(usize, Pose)]) -> FrontEnd {
-        let mut parts: Vec<(usize, Pose)> = self
+        let k = &self.known;
+        let mut parts: Vec<(usize, Pose)> = k
             .fixed
             .iter()
             .map(|p| (p.type_index, p.world_from_part))
             .collect();
         parts.extend_from_slice(placed);
-        let heights = surface_heights(&self.model, &self.catalog, self.table_z, [0, 0, 0], &parts);
+        let heights = surface_heights(&self.model, &k.catalog, k.table_z, [0, 0, 0], &parts);
         FrontEnd::new(
             self.model.clone(),
-            self.catalog.clone(),
-            self.classifier.clone(),
+            k.catalog.clone(),
+            k.classifier.clone(),
             heights,
-            self.fixed.clone(),
+            k.fixed.clone(),
             VisionConfig::default(),
         )
     }
 }
 
 pub fn spawn(
-    setup: CameraSetup,
+    mut setup: CameraSetup,
     initial: Restart,
     tx: mpsc::Sender<CameraEvent>,
     restarts: std_mpsc::Receiver<Restart>,
@@ -159,7 +169,10 @@ pub fn spawn(
             let mut last_report = FrameCounters::default();
             let mut reported_at = Instant::now();
             while !stop.load(Ordering::Relaxed) {
-                while let Ok(r) = restarts.try_recv() {
+                while let Ok(mut r) = restarts.try_recv() {
+                    if let Some(k) = r.known.take() {
+                        setup.known = k;
+                    }
                     let (f, problem) = setup.start(&r);
                     fe = f;
                     if let Some(p) = problem {
@@ -171,7 +184,9 @@ pub fn spawn(
                 let drained = sub.wait_and_drain(Duration::from_millis(5), |view| {
                     if let Some(obs) = fe.feed(view) {
                         // Taken at once: a later settle in the same drain replaces them.
-                        let seen = setup.views.then(|| view_of(&fe, &obs, &setup.catalog));
+                        let seen = setup
+                            .views
+                            .then(|| view_of(&fe, &obs, &setup.known.catalog));
                         found.push((obs, seen.flatten()));
                     }
                 });
@@ -199,7 +214,7 @@ pub fn spawn(
                             CameraEvent::Part(
                                 ObservedPart {
                                     id: String::new(),
-                                    type_name: setup.catalog.types[t].name.clone(),
+                                    type_name: setup.known.catalog.types[t].name.clone(),
                                     observed: PoseRecord::from_pose(&pose),
                                     sigma_t: obs.sigma_t,
                                     sigma_r: obs.sigma_r_deg,

@@ -79,7 +79,7 @@ pub async fn start(
         generation: Arc::new(AtomicU64::new(0)),
         plans: Arc::new(AtomicU64::new(0)),
     };
-    let previews = spawn_previews(&handle, catalog.clone());
+    let previews = spawn_previews(&handle);
     let snaps = live::spawn_renderer(catalog, rx, Some(write));
     tokio::spawn(async move {
         if let Err(e) = live::serve_snapshots(listener, snaps).await {
@@ -129,7 +129,8 @@ impl Live {
                 self.refined_at = st.counters.solves;
                 self.refined = (!st.parts().is_empty()).then(|| st.refined());
                 if let (Phase::Recording, Some(p)) = (st.phase, programmer) {
-                    self.preview(p.clone(), self.refined.clone(), st.demo.clone());
+                    let catalog = st.catalog().clone();
+                    self.preview(p.clone(), catalog, self.refined.clone(), st.demo.clone());
                 }
             }
             let result = self.refined.clone();
@@ -178,6 +179,7 @@ impl Live {
             s.status = status;
             s.verdicts = verdicts;
             s.result = result;
+            s.catalog = Some(st.catalog().clone());
         });
     }
 }
@@ -188,6 +190,7 @@ impl Live {
     fn preview(
         &self,
         programmer: Arc<dyn Programmer>,
+        catalog: Arc<Catalog>,
         result: Option<crate::scene::InferenceResult>,
         demo: String,
     ) {
@@ -197,6 +200,7 @@ impl Live {
                 let _ = self.previews.send(PreviewJob {
                     seq,
                     programmer,
+                    catalog,
                     result,
                     demo,
                 });
@@ -215,6 +219,8 @@ struct PreviewJob {
     /// The count of plans asked for when this one was.
     seq: u64,
     programmer: Arc<dyn Programmer>,
+    /// The demonstration's own: it may be newer than the one the view started with.
+    catalog: Arc<Catalog>,
     result: crate::scene::InferenceResult,
     demo: String,
 }
@@ -222,10 +228,7 @@ struct PreviewJob {
 /// The preview planner: one thread, one plan at a time, always the newest asked for (the
 /// ones that queued up meanwhile are skipped). Planning is 10–40 ms (docs/results.md), so
 /// it stays off the main loop; it ends when the main loop's `Live` is dropped.
-fn spawn_previews(
-    handle: &LiveHandle,
-    catalog: Arc<Catalog>,
-) -> std::sync::mpsc::Sender<PreviewJob> {
+fn spawn_previews(handle: &LiveHandle) -> std::sync::mpsc::Sender<PreviewJob> {
     let (jobs_tx, jobs) = std::sync::mpsc::channel::<PreviewJob>();
     let (tx, plans) = (handle.tx.clone(), handle.plans.clone());
     let started = std::thread::Builder::new()
@@ -238,7 +241,7 @@ fn spawn_previews(
                 if plans.load(Ordering::SeqCst) != job.seq {
                     continue;
                 }
-                let planned = job.programmer.program(&job.result, &catalog, &job.demo);
+                let planned = job.programmer.program(&job.result, &job.catalog, &job.demo);
                 tx.send_if_modified(|s| {
                     // Checked under the channel's lock, where `planned` counts too.
                     if plans.load(Ordering::SeqCst) != job.seq {

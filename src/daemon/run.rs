@@ -12,7 +12,7 @@ use tokio::sync::mpsc;
 use tokio::time::Instant;
 use tracing::{error, info, info_span, warn};
 
-use super::camera::{self, prune_references, CameraEvent, CameraSetup, Restart};
+use super::camera::{self, prune_references, CameraEvent, CameraSetup, Known, Restart};
 use super::config::{parse_daemon_config, DaemonConfig, Env, FinishTrigger};
 use super::control::{self, Command, Request, Response};
 use super::notify::Notifier;
@@ -184,6 +184,9 @@ pub async fn run(config_path: &Path) -> Result<(), DaemonError> {
         &loaded.cfg.state_dir,
         &loaded.cfg.daemon.demo_name,
     )?;
+    if let Some(why) = &station.set_aside {
+        error!("journal not resumed: {why}");
+    }
     info!(
         demo = %station.demo,
         parts = station.parts().len(),
@@ -200,17 +203,19 @@ pub async fn run(config_path: &Path) -> Result<(), DaemonError> {
             let setup = CameraSetup {
                 camera: loaded.cfg.daemon.camera.clone(),
                 model: model.clone(),
-                catalog: (*loaded.catalog).clone(),
-                classifier: classifier.clone(),
-                fixed: loaded.fixed.clone(),
-                table_z: loaded.table_z,
+                known: Known {
+                    catalog: (*loaded.catalog).clone(),
+                    classifier: classifier.clone(),
+                    fixed: loaded.fixed.clone(),
+                    table_z: loaded.table_z,
+                },
                 reference_dir: loaded.cfg.state_dir.join("vision"),
                 views: loaded.cfg.daemon.live_port.is_some(),
             };
             info!(camera = %setup.camera, "camera thread: waiting for frames");
             Some(camera::spawn(
                 setup,
-                restart(&station),
+                restart(&station, None),
                 cam_tx,
                 restart_rx,
                 cam_stop.clone(),
@@ -308,7 +313,7 @@ pub async fn run(config_path: &Path) -> Result<(), DaemonError> {
             }
             _ = usr2.recv() => {
                 let r = reset(&mut station, &loaded, &mut last_change);
-                let _ = restart_tx.send(restart(&station));
+                let _ = restart_tx.send(restart(&station, known(&loaded)));
                 log_response("SIGUSR2 reset", &r);
             }
             _ = hup.recv() => {
@@ -373,13 +378,13 @@ pub async fn run(config_path: &Path) -> Result<(), DaemonError> {
                     Request::Finish => finish(&mut station, &mut ctx),
                     Request::Reset => {
                         let r = reset(&mut station, &loaded, &mut last_change);
-                        let _ = restart_tx.send(restart(&station));
+                        let _ = restart_tx.send(restart(&station, known(&loaded)));
                         r
                     }
                     Request::Undo => match station.undo() {
                         Ok(id) => {
                             last_change = Instant::now();
-                            let _ = restart_tx.send(restart(&station));
+                            let _ = restart_tx.send(restart(&station, None));
                             Response::ok(format!("took back {id}"))
                         }
                         Err(e) => Response::err(e.to_string()),
@@ -451,11 +456,12 @@ fn add_part(
 }
 
 /// What the camera's front end starts from: the parts on the table besides the fixed
-/// ones, and the kept reference image that shows them. Kept images the station no longer
-/// names are deleted.
-fn restart(st: &Station) -> Restart {
+/// ones, the kept reference image that shows them, and at a new demonstration what it is
+/// to know of the parts (`known`). Kept images the station no longer names are deleted.
+fn restart(st: &Station, known: Option<Known>) -> Restart {
     prune_references(&st.state_dir().join("vision"), st.reference.as_deref());
     Restart {
+        known,
         placed: st
             .parts()
             .iter()
@@ -507,6 +513,7 @@ fn status_json(st: &Station, cfg: &DaemonConfig, sending: bool) -> serde_json::V
         "pending_program": st.pending_program,
         "sending": sending,
         "last_execution": st.last_execution.as_ref().map(|(ok, d)| serde_json::json!({"ok": ok, "detail": d})),
+        "set_aside": st.set_aside,
         "config": cfg.file.display().to_string(),
         "state_dir": cfg.state_dir.display().to_string(),
         "rss_kb": rss_kb(),
@@ -520,9 +527,21 @@ pub fn rss_kb() -> Option<u64> {
     line.split_whitespace().nth(1)?.parse().ok()
 }
 
+/// The camera's knowledge of the parts as last loaded, for a new demonstration. Without a
+/// classifier (no camera model configured now) the camera thread, if any, keeps its own.
+fn known(loaded: &Loaded) -> Option<Known> {
+    Some(Known {
+        catalog: (*loaded.catalog).clone(),
+        classifier: loaded.classifier.clone()?,
+        fixed: loaded.fixed.clone(),
+        table_z: loaded.table_z,
+    })
+}
+
 fn reset(st: &mut Station, loaded: &Loaded, last_change: &mut Instant) -> Response {
     let old = st.demo.clone();
-    match st.reset(loaded.cfg.daemon.keep_demos) {
+    let (catalog, fixed) = (loaded.catalog.clone(), loaded.fixed.clone());
+    match st.reset(loaded.cfg.daemon.keep_demos, catalog, fixed) {
         Ok(()) => {
             *last_change = Instant::now();
             Response::ok(format!("{old} archived; {} started", st.demo))
@@ -537,11 +556,12 @@ fn reload(loaded: &mut Loaded, path: &Path, env: &Env) -> Response {
             let moved = new.cfg.state_dir != loaded.cfg.state_dir
                 || new.cfg.runtime_dir != loaded.cfg.runtime_dir;
             *loaded = new;
-            // The station, the camera thread and the live view were built from the
-            // catalogue, the fixed parts and the classifier at start, and keep them.
+            // A demonstration keeps the catalogue its journal's type names are in; the
+            // camera's service and model, and the live view's port, are opened at start.
             let applies = "the cell (planning, controller address), the finish trigger and the \
-                           archive's size apply now; the catalogue, fixed parts, camera, \
-                           classifier, controller retries and live view at the next start";
+                           archive's size apply now; the catalogue, fixed parts and classifier \
+                           from the next demonstration (reset); the camera, controller retries \
+                           and live view port at the next start";
             if moved {
                 Response::ok(format!(
                     "configuration reloaded; {applies}, as do new state or runtime directories"

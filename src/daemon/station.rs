@@ -71,6 +71,8 @@ pub struct Station {
     /// Tag of the vision's reference image that shows the table as journalled now (see
     /// `ObservedPart::reference`); None when there is none to trust.
     pub reference: Option<String>,
+    /// Why the journal found at start could not be resumed, and where it was kept.
+    pub set_aside: Option<String>,
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -131,8 +133,31 @@ impl Station {
             last_execution: None,
             revision: 0,
             reference: None,
+            set_aside: None,
         };
-        st.replay(entries, &path)?;
+        if let Err(e) = st.replay(entries, &path) {
+            // A journal the catalogue no longer reads (a type removed from it since) is
+            // kept whole as its demonstration's archive and a new demonstration starts:
+            // the daemon must come up for the operator to learn why, and lose nothing.
+            let name = match st.demo.as_str() {
+                "" => st.next_demo_name(),
+                d => d.to_string(),
+            };
+            let archive = st.state_dir.join("demos").join(format!("{name}.jsonl"));
+            st.journal.rotate(&archive)?;
+            st.set_aside = Some(format!(
+                "{e}; that demonstration is kept as {} and a new one starts",
+                archive.display()
+            ));
+            st.demo.clear();
+            st.phase = Phase::Recording;
+            st.pending_program = None;
+            st.last_execution = None;
+            st.reference = None;
+            st.rebuild(Scene {
+                parts: st.fixed.clone(),
+            });
+        }
         if st.demo.is_empty() {
             let demo = st.next_demo_name();
             st.journal.append(&Entry::Start { demo: demo.clone() })?;
@@ -337,9 +362,16 @@ impl Station {
         Ok(last)
     }
 
-    /// Ends the demonstration in progress, whatever its state, and starts a new one. The old
-    /// journal is archived in `demos/`; the oldest archives beyond `keep` are deleted.
-    pub fn reset(&mut self, keep: usize) -> Result<(), StationError> {
+    /// Ends the demonstration in progress, whatever its state, and starts a new one on
+    /// `catalog` and `fixed` (the configuration as last loaded: a demonstration keeps the
+    /// catalogue it began with, as its journal's type names do). The old journal is archived
+    /// in `demos/`; the oldest archives beyond `keep` are deleted.
+    pub fn reset(
+        &mut self,
+        keep: usize,
+        catalog: Arc<Catalog>,
+        fixed: Vec<ScenePart>,
+    ) -> Result<(), StationError> {
         let archive = self
             .state_dir
             .join("demos")
@@ -354,6 +386,8 @@ impl Station {
         self.last_execution = None;
         self.reference = None;
         self.counters.demonstrations += 1;
+        self.catalog = catalog;
+        self.fixed = fixed;
         self.rebuild(Scene {
             parts: self.fixed.clone(),
         });
@@ -448,7 +482,7 @@ impl Station {
         self.graph.relation_records()
     }
 
-    pub fn catalog(&self) -> &Catalog {
+    pub fn catalog(&self) -> &Arc<Catalog> {
         &self.catalog
     }
 
@@ -476,107 +510,5 @@ fn prune(dir: &Path, keep: usize) {
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::catalog::parse_catalog;
-
-    fn open(dir: &Path) -> Station {
-        let cat =
-            Arc::new(parse_catalog(include_str!("../../config/parts.toml"), "parts.toml").unwrap());
-        Station::open(cat, Vec::new(), dir, "t").unwrap()
-    }
-
-    fn cube(id: &str, z: f64) -> ObservedPart {
-        ObservedPart {
-            id: id.into(),
-            type_name: "cube".into(),
-            observed: crate::plan::PoseRecord {
-                t: [0.0, 0.0, z],
-                q: [1.0, 0.0, 0.0, 0.0],
-            },
-            sigma_t: 2.0,
-            sigma_r: 2.0,
-            reference: None,
-        }
-    }
-
-    fn tmp(name: &str) -> crate::daemon::Scratch {
-        crate::daemon::Scratch::new("teachcell-station", name)
-    }
-
-    #[test]
-    fn a_module_cut_off_while_sending_is_uncertain_after_a_restart() {
-        let dir = tmp("uncertain");
-        {
-            let mut st = open(&dir);
-            st.add(cube("c1", 15.0)).unwrap();
-            st.finish().unwrap();
-            st.record(Entry::Program {
-                module: "Teach_t_0001".into(),
-                entry: "main".into(),
-                path: "x.mod".into(),
-                bytes: 1,
-            })
-            .unwrap();
-            assert_eq!(
-                st.pending_program.as_ref().unwrap().state,
-                SendState::NotSent
-            );
-            st.record(Entry::Sending {
-                module: "Teach_t_0001".into(),
-            })
-            .unwrap();
-        }
-        let mut st = open(&dir);
-        assert_eq!(st.phase, Phase::Finished);
-        assert_eq!(
-            st.pending_program.as_ref().unwrap().state,
-            SendState::Uncertain
-        );
-        st.record(Entry::Executed {
-            ok: false,
-            detail: "unreachable".into(),
-            nothing_ran: true,
-        })
-        .unwrap();
-        drop(st);
-        let mut st = open(&dir);
-        assert_eq!(st.pending_program.as_ref().unwrap().state, SendState::Retry);
-        st.record(Entry::Executed {
-            ok: true,
-            detail: "done".into(),
-            nothing_ran: false,
-        })
-        .unwrap();
-        drop(st);
-        let st = open(&dir);
-        assert!(st.pending_program.is_none());
-        assert_eq!(st.parts().len(), 1);
-    }
-
-    #[test]
-    fn undo_and_reset_survive_a_restart() {
-        let dir = tmp("undo");
-        let demo;
-        {
-            let mut st = open(&dir);
-            st.add(cube("c1", 15.0)).unwrap();
-            st.add(cube("c2", 45.0)).unwrap();
-            assert_eq!(st.undo().unwrap(), "c2");
-            demo = st.demo.clone();
-        }
-        let mut st = open(&dir);
-        assert_eq!(st.demo, demo);
-        assert_eq!(
-            st.parts().iter().map(|p| p.id.as_str()).collect::<Vec<_>>(),
-            ["c1"]
-        );
-        st.reset(10).unwrap();
-        assert_ne!(st.demo, demo);
-        let new = st.demo.clone();
-        drop(st);
-        let st = open(&dir);
-        assert_eq!(st.demo, new);
-        assert!(st.parts().is_empty());
-    }
-}
+#[path = "station_tests.rs"]
+mod tests;

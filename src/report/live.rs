@@ -71,6 +71,9 @@ pub struct LiveState {
     pub progress: Vec<String>,
     /// Per part, after a run the controller reported on.
     pub verdicts: Vec<Verdict>,
+    /// The catalogue the result's types are in, where it is not the renderer's own (the
+    /// daemon's new demonstration after a reload).
+    pub catalog: Option<Arc<Catalog>>,
 }
 
 /// A state rendered for serving: built once per update, read by every request.
@@ -168,7 +171,7 @@ impl Snapshot {
         Snapshot {
             version,
             status: state.status.clone(),
-            picture: picture(catalog, state),
+            picture: picture(state.catalog.as_deref().unwrap_or(catalog), state),
             frame: state.frame.clone(),
             frame_png,
             frame_version,

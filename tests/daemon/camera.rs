@@ -152,3 +152,81 @@ fn a_crash_between_seeing_a_part_and_journalling_it_loses_nothing() {
     let _ = cam.kill();
     let _ = cam.wait();
 }
+
+#[test]
+fn a_reloaded_catalogue_and_classifier_apply_from_the_next_demonstration() {
+    // The operator renames a type in the catalogue and the classifier and reloads. The
+    // demonstration in progress keeps the names its journal holds; the next one, started
+    // without a restart, is seen by the camera in the new names.
+    let dir = tmp("recatalogue");
+    let camera = format!("r{}", std::process::id());
+    let cfg = config_text(&camera_config(&camera));
+    std::fs::write(dir.join("cell.toml"), &cfg).unwrap();
+    let mut d = Daemon::start(&dir, &[]);
+    let types = |d: &Daemon| -> Vec<String> {
+        d.status()["parts"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|p| p["type"].as_str().unwrap().to_string())
+            .collect()
+    };
+    let mut cam = camsim(&dir, &camera, "t3_bolted_stick", &[]);
+    d.wait_for(|| ids(&d.status()).len() == 3, "the camera's three parts");
+    let _ = cam.wait();
+    assert_eq!(types(&d), ["cube", "stick3", "screw"]);
+
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let rename = |file: &str, from: &str, to: &str| {
+        let text = std::fs::read_to_string(root.join(file)).unwrap();
+        assert_eq!(text.matches(from).count(), 1, "{file} names {from} once");
+        let path = dir.join(Path::new(file).file_name().unwrap());
+        std::fs::write(&path, text.replace(from, to)).unwrap();
+        (
+            root.join(file).display().to_string(),
+            path.display().to_string(),
+        )
+    };
+    let (old_cat, new_cat) = rename("config/parts.toml", "type = \"stick3\"", "type = \"slat3\"");
+    let (old_cls, new_cls) = rename("config/classifier.json", "\"stick3\"", "\"slat3\"");
+    let cfg = cfg
+        .replace(&format!("{old_cat:?}"), &format!("{new_cat:?}"))
+        .replace(&format!("{old_cls:?}"), &format!("{new_cls:?}"));
+    assert!(cfg.contains(&new_cat) && cfg.contains(&new_cls));
+    std::fs::write(dir.join("cell.toml"), &cfg).unwrap();
+    let r = d.ctl(json!({"cmd": "reload"}));
+    assert!(
+        r["message"]
+            .as_str()
+            .unwrap()
+            .contains("from the next demonstration"),
+        "{r}"
+    );
+    let slat = json!({"cmd": "add", "part": {
+        "id": "s9", "type": "slat3",
+        "observed": {"t": [100.0, 100.0, 4.0], "q": [1.0, 0.0, 0.0, 0.0]},
+        "sigma_t": 1.0, "sigma_r": 1.0,
+    }});
+    let r = d.ctl(slat.clone());
+    assert!(
+        r["error"].as_str().unwrap().contains("slat3"),
+        "the demonstration in progress keeps its catalogue: {r}"
+    );
+    assert_eq!(d.ctl(json!({"cmd": "reset"}))["ok"], true);
+
+    let mut cam = camsim(&dir, &camera, "t3_bolted_stick", &[]);
+    d.wait_for(|| ids(&d.status()).len() == 3, "the three parts again");
+    let _ = cam.wait();
+    assert_eq!(types(&d), ["cube", "slat3", "screw"]);
+    let st = d.status();
+    assert!(
+        st["relations"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|r| r.as_str().unwrap().contains("slat3")),
+        "the new type's features enter the graph: {st}"
+    );
+    d.signal("TERM");
+    assert!(d.wait_exit().success());
+}
