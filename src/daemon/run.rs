@@ -338,12 +338,12 @@ pub async fn run(config_path: &Path) -> Result<(), DaemonError> {
                     }
                     let r = add_part(&mut station, part, &mut last_change);
                     if r.error.is_none() {
-                        prune_references(&station.state_dir().join("vision"), station.reference.as_deref());
+                        prune_kept(&station);
                     }
                     log_response("camera", &r);
                 }
                 CameraEvent::Reference(tag) => match station.set_reference(tag) {
-                    Ok(()) => prune_references(&station.state_dir().join("vision"), station.reference.as_deref()),
+                    Ok(()) => prune_kept(&station),
                     Err(e) => error!("journal: {e}"),
                 },
                 CameraEvent::Unknown { area_px, view } => {
@@ -455,11 +455,16 @@ fn add_part(
     }
 }
 
+/// Deletes the kept reference images the station no longer names.
+fn prune_kept(st: &Station) {
+    prune_references(&st.state_dir().join("vision"), st.reference.as_deref());
+}
+
 /// What the camera's front end starts from: the parts on the table besides the fixed
 /// ones, the kept reference image that shows them, and at a new demonstration what it is
 /// to know of the parts (`known`). Kept images the station no longer names are deleted.
 fn restart(st: &Station, known: Option<Known>) -> Restart {
-    prune_references(&st.state_dir().join("vision"), st.reference.as_deref());
+    prune_kept(st);
     Restart {
         known,
         placed: st
