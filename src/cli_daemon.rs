@@ -20,11 +20,14 @@ pub fn run_daemon(config: &Path) -> anyhow::Result<()> {
                 .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
         )
         .with_writer(std::io::stderr)
+        // journald and log files get plain text; colours only on a terminal.
+        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
         .init();
     runtime()?
         .block_on(teachcell::daemon::run(config))
         .map_err(|e| match e {
             DaemonError::Read { .. }
+            | DaemonError::Named { .. }
             | DaemonError::Config(_)
             | DaemonError::Catalog(_)
             | DaemonError::Fixed { .. }

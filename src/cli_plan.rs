@@ -18,7 +18,7 @@ pub fn plan_command(
         .map_err(|e| BadInput(e.to_string()))?;
     let cell = teachcell::cell::parse_cell(&read(config)?, &config.display().to_string())
         .map_err(|e| BadInput(e.to_string()))?;
-    let robot = load_robot(&cell, config)?;
+    let robot = teachcell::cell::load_robot(&cell, config).map_err(|e| BadInput(e.to_string()))?;
     let stem = result
         .file_stem()
         .and_then(|s| s.to_str())
@@ -60,7 +60,7 @@ pub fn run_sim(
     let cat = load_catalog(catalog)?;
     let cell = teachcell::cell::parse_cell(&read(config)?, &config.display().to_string())
         .map_err(|e| BadInput(e.to_string()))?;
-    let robot = load_robot(&cell, config)?;
+    let robot = teachcell::cell::load_robot(&cell, config).map_err(|e| BadInput(e.to_string()))?;
     let fixed = match fixed_from {
         Some(p) => teachcell::scene::parse_result(&read(p)?, &p.display().to_string())
             .map_err(|e| BadInput(e.to_string()))?
@@ -89,21 +89,5 @@ pub fn run_sim(
         eprintln!("teachcell sim: listening on {}", h.addr);
         std::future::pending::<()>().await;
         Ok(())
-    })
-}
-
-/// The arm the cell configuration at `config` names: its URDF, relative to the file, or the
-/// built-in IRB 120 when it names none.
-fn load_robot(
-    cell: &teachcell::cell::CellConfig,
-    config: &Path,
-) -> anyhow::Result<teachcell::arm::Robot> {
-    Ok(match &cell.robot.urdf {
-        None => teachcell::arm::Robot::default_irb120(),
-        Some(u) => {
-            let path = config.parent().unwrap_or(Path::new(".")).join(u);
-            teachcell::arm::Robot::from_urdf_str(&read(&path)?, &path.display().to_string())
-                .map_err(|e| BadInput(e.to_string()))?
-        }
     })
 }

@@ -41,6 +41,34 @@ fn fmt_path(path: &str) -> String {
 
 pub type Res<T> = Result<T, ReadError>;
 
+impl ReadError {
+    /// The problem without the file's name: `line {line}: {path}: {message}`, for readers
+    /// whose own errors name the file.
+    pub fn detail(&self) -> String {
+        let line = self.line.map(|l| format!("line {l}: ")).unwrap_or_default();
+        format!("{line}{}{}", fmt_path(&self.path), self.message)
+    }
+}
+
+/// A TOML file read through serde derive (the daemon's sections, camsim's scenarios), its
+/// errors as `ReadError`: the field's path as serde walked it (`controller.retry_max_s`,
+/// `part[0]` for a field missing from the first `[[part]]`) and the line toml found the
+/// problem on.
+pub fn from_str<T: serde::de::DeserializeOwned>(text: &str, file: &str) -> Res<T> {
+    let doc = Doc::new(text, file);
+    let fail = |e: &toml::de::Error, path: String| ReadError {
+        file: file.to_string(),
+        path,
+        line: e.span().map(|s| doc.line_of(s.start)),
+        message: e.message().trim_end().to_string(),
+    };
+    let de = toml::Deserializer::parse(text).map_err(|e| fail(&e, String::new()))?;
+    serde_path_to_error::deserialize(de).map_err(|e| {
+        let path = e.path().to_string();
+        fail(e.inner(), if path == "." { String::new() } else { path })
+    })
+}
+
 /// A value in the document together with where it is: its path and its line.
 pub struct Node<'a, 'i> {
     pub value: &'a DeValue<'i>,

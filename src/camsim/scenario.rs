@@ -242,7 +242,8 @@ impl Scenario {
             file: file.to_string(),
             message,
         };
-        let raw: ScenarioRaw = toml::from_str(text).map_err(|e| fail(e.to_string()))?;
+        let raw: ScenarioRaw =
+            crate::tomldoc::from_str(text, file).map_err(|e| fail(e.detail()))?;
         if raw.format != SCENARIO_FORMAT {
             return Err(fail(format!(
                 "format: expected \"{SCENARIO_FORMAT}\", got \"{}\"",

@@ -181,6 +181,31 @@ pub struct Feeder {
     pub world_from_part: Pose,
 }
 
+/// The URDF a cell configuration names could not be had.
+#[derive(Debug, thiserror::Error)]
+#[error("{config}: robot.urdf: {message}")]
+pub struct RobotFileError {
+    pub config: String,
+    pub message: String,
+}
+
+/// The arm of the cell configuration at `config`: the URDF it names, relative to the
+/// file's folder, or the IRB 120 compiled in when it names none. The one file read of the
+/// cell's, at the edge: the daemon and `plan` / `sim` share it.
+pub fn load_robot(cell: &CellConfig, config: &std::path::Path) -> Result<Robot, RobotFileError> {
+    let Some(u) = &cell.robot.urdf else {
+        return Ok(Robot::default_irb120());
+    };
+    let fail = |message: String| RobotFileError {
+        config: config.display().to_string(),
+        message,
+    };
+    let path = config.parent().unwrap_or(std::path::Path::new(".")).join(u);
+    let text =
+        std::fs::read_to_string(&path).map_err(|e| fail(format!("{}: {e}", path.display())))?;
+    Robot::from_urdf_str(&text, &path.display().to_string()).map_err(|e| fail(e.to_string()))
+}
+
 /// The repository's cell file (`text`, read from `root/config/cell.toml`) without its
 /// daemon and controller sections, its URDF path made absolute under `root`: the base of
 /// the daemon configurations that the demo, the soak and the tests write for themselves.

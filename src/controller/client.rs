@@ -53,7 +53,7 @@ pub enum Phase {
 
 #[derive(Debug, thiserror::Error)]
 pub enum ClientError {
-    #[error("cannot reach {addr} ({attempts} attempts): {last}")]
+    #[error("cannot reach {addr}: {last} (attempts: {attempts})")]
     Unreachable {
         addr: String,
         attempts: u32,

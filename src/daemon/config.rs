@@ -162,16 +162,8 @@ pub fn parse_daemon_config(
         file: file.display().to_string(),
         message,
     };
-    let s: Sections = toml::from_str(text).map_err(|e| {
-        let line = e
-            .span()
-            .map(|sp| text[..sp.start.min(text.len())].matches('\n').count() + 1);
-        let msg = e.message().to_string();
-        match line {
-            Some(l) => err(format!("line {l}: {msg}")),
-            None => err(msg),
-        }
-    })?;
+    let s: Sections =
+        crate::tomldoc::from_str(text, &file.display().to_string()).map_err(|e| err(e.detail()))?;
     let d = &s.daemon;
     if d.camera.is_empty()
         || !d
@@ -276,7 +268,26 @@ mod tests {
         let text = "[daemon]\ncamera = \"top\"\nidle_finish_s = \"soon\"\n";
         let e = parse_daemon_config(text, Path::new("cell.toml"), &Env::default()).unwrap_err();
         let s = e.to_string();
-        assert!(s.starts_with("cell.toml: line 3"), "{s}");
+        assert!(
+            s.starts_with("cell.toml: line 3: daemon.idle_finish_s: "),
+            "{s}"
+        );
+        // A value of the wrong kind is named by its path, wherever serde meets it.
+        for (text, path) in [
+            ("[daemon]\nkeep_demos = -1\n", "line 2: daemon.keep_demos: "),
+            ("[daemon]\nfinish = \"later\"\n", "line 2: daemon.finish: "),
+            (
+                "[controller]\nretry_max_s = \"x\"\n",
+                "line 2: controller.retry_max_s: ",
+            ),
+            (
+                "[[daemon.fixed]]\nid = \"p\"\ntype = \"t\"\n",
+                "daemon.fixed[0]: missing field `pose`",
+            ),
+        ] {
+            let e = parse_daemon_config(text, Path::new("c.toml"), &Env::default()).unwrap_err();
+            assert!(e.to_string().contains(path), "{e}");
+        }
         let e = parse_daemon_config(
             "[daemon]\ndemo_name = \"a b\"\n",
             Path::new("c.toml"),

@@ -116,7 +116,7 @@ async fn client(stream: UnixStream, tx: mpsc::Sender<Command>) -> std::io::Resul
             Response::err(format!("request longer than {MAX_REQUEST} bytes"))
         } else {
             match serde_json::from_slice::<Request>(&line) {
-                Err(e) => Response::err(format!("bad request: {e}")),
+                Err(e) => Response::err(bad_request(&e)),
                 Ok(req) => {
                     let (otx, orx) = oneshot::channel();
                     if tx.send((req, otx)).await.is_err() {
@@ -165,20 +165,24 @@ async fn read_line_limited<R: AsyncBufReadExt + Unpin>(
     }
 }
 
+/// What a request that does not parse is told. serde lists every command it knows, the
+/// test hooks among them; the operator is shown only theirs.
+fn bad_request(e: &serde_json::Error) -> String {
+    let msg = e.to_string();
+    match msg.split_once(", expected one of") {
+        Some((head, _)) if head.starts_with("unknown variant") => format!(
+            "bad request: {head}: the commands are status, finish, reset, undo, reload and add"
+        ),
+        _ => format!("bad request: {msg}"),
+    }
+}
+
 #[derive(Debug, thiserror::Error)]
 pub enum CtlError {
-    #[error("{path}: cannot connect ({source}); is the daemon running?")]
-    Connect {
-        path: String,
-        #[source]
-        source: std::io::Error,
-    },
-    #[error("{path}: {source}")]
-    Io {
-        path: String,
-        #[source]
-        source: std::io::Error,
-    },
+    #[error("{path}: cannot connect ({cause}); is the daemon running?")]
+    Connect { path: String, cause: std::io::Error },
+    #[error("{path}: {cause}")]
+    Io { path: String, cause: std::io::Error },
     #[error("{path}: the daemon closed the connection without answering")]
     Closed { path: String },
     #[error("{path}: unreadable answer: {message}")]
@@ -190,16 +194,16 @@ pub enum CtlError {
 /// The client side: one request, one response, within `timeout`.
 pub async fn request(path: &Path, req: &Request, timeout: Duration) -> Result<Response, CtlError> {
     let name = path.display().to_string();
-    let io = |source| CtlError::Io {
+    let io = |cause| CtlError::Io {
         path: name.clone(),
-        source,
+        cause,
     };
     let fut = async {
         let stream = UnixStream::connect(path)
             .await
-            .map_err(|source| CtlError::Connect {
+            .map_err(|cause| CtlError::Connect {
                 path: name.clone(),
-                source,
+                cause,
             })?;
         let (r, mut w) = stream.into_split();
         let mut line = serde_json::to_vec(req).expect("requests serialise");

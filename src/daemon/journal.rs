@@ -13,11 +13,10 @@ use serde::{Deserialize, Serialize};
 
 #[derive(Debug, thiserror::Error)]
 pub enum JournalError {
-    #[error("{path}: {source}")]
+    #[error("{path}: {cause}")]
     Io {
         path: PathBuf,
-        #[source]
-        source: std::io::Error,
+        cause: std::io::Error,
     },
     #[error(
         "{path}:{line}: unreadable journal entry ({message}); move the file aside to start afresh"
@@ -108,9 +107,9 @@ pub struct Journal {
 impl Journal {
     /// Opens (creating) the journal and replays it: the entries already acknowledged.
     pub fn open(path: &Path) -> Result<(Journal, Vec<Entry>), JournalError> {
-        let io = |source| JournalError::Io {
+        let io = |cause| JournalError::Io {
             path: path.to_path_buf(),
-            source,
+            cause,
         };
         let mut file = OpenOptions::new()
             .read(true)
@@ -174,9 +173,9 @@ impl Journal {
     pub fn append(&mut self, e: &Entry) -> Result<(), JournalError> {
         let mut line = serde_json::to_string(e).expect("journal entries serialise");
         line.push('\n');
-        let io = |source| JournalError::Io {
+        let io = |cause| JournalError::Io {
             path: self.path.clone(),
-            source,
+            cause,
         };
         self.file.write_all(line.as_bytes()).map_err(io)?;
         self.file.sync_data().map_err(io)
@@ -191,7 +190,7 @@ impl Journal {
     pub fn rotate(&mut self, archive: &Path) -> Result<(), JournalError> {
         let io = |p: &Path| {
             let p = p.to_path_buf();
-            move |source| JournalError::Io { path: p, source }
+            move |cause| JournalError::Io { path: p, cause }
         };
         if let Some(dir) = archive.parent() {
             std::fs::create_dir_all(dir).map_err(io(dir))?;

@@ -28,16 +28,7 @@ impl CellProgrammer {
         controller: &ControllerSection,
     ) -> Result<CellProgrammer, String> {
         let cell = parse_cell(text, &path.display().to_string()).map_err(|e| e.to_string())?;
-        let robot = match &cell.robot.urdf {
-            None => Robot::default_irb120(),
-            Some(u) => {
-                let urdf = path.parent().unwrap_or(Path::new(".")).join(u);
-                let text = std::fs::read_to_string(&urdf)
-                    .map_err(|e| format!("{}: {e}", urdf.display()))?;
-                Robot::from_urdf_str(&text, &urdf.display().to_string())
-                    .map_err(|e| e.to_string())?
-            }
-        };
+        let robot = crate::cell::load_robot(&cell, path).map_err(|e| e.to_string())?;
         let secs = Duration::from_secs_f64;
         let client = Client::new(
             controller.address.clone(),

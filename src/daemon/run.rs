@@ -25,11 +25,18 @@ use std::sync::atomic::AtomicBool;
 
 #[derive(Debug, thiserror::Error)]
 pub enum DaemonError {
-    #[error("{path}: {source}")]
+    #[error("{path}: {cause}")]
     Read {
         path: PathBuf,
-        #[source]
-        source: std::io::Error,
+        cause: std::io::Error,
+    },
+    /// A file the configuration names (`field`) could not be read.
+    #[error("{config}: {field}: {path}: {cause}")]
+    Named {
+        config: PathBuf,
+        field: &'static str,
+        path: PathBuf,
+        cause: std::io::Error,
     },
     #[error(transparent)]
     Config(#[from] super::config::ConfigError),
@@ -45,11 +52,10 @@ pub enum DaemonError {
     Cell(String),
     #[error(transparent)]
     Station(#[from] StationError),
-    #[error("control socket {path}: {source}")]
+    #[error("control socket {path}: {cause}")]
     Socket {
         path: PathBuf,
-        #[source]
-        source: std::io::Error,
+        cause: std::io::Error,
     },
     #[error("signals: {0}")]
     Signal(std::io::Error),
@@ -108,9 +114,9 @@ struct Loaded {
 
 fn load(path: &Path, env: &Env) -> Result<Loaded, DaemonError> {
     let read = |p: &Path| {
-        std::fs::read_to_string(p).map_err(|source| DaemonError::Read {
+        std::fs::read_to_string(p).map_err(|cause| DaemonError::Read {
             path: p.to_path_buf(),
-            source,
+            cause,
         })
     };
     let text = read(path)?;
@@ -120,7 +126,18 @@ fn load(path: &Path, env: &Env) -> Result<Loaded, DaemonError> {
             .map_err(DaemonError::Cell)?;
     let table_z = cell_programmer.cell().table.top_z;
     let programmer: Arc<dyn Programmer> = Arc::new(cell_programmer);
-    let catalog = parse_catalog(&read(&cfg.catalog)?, &cfg.catalog.display().to_string())?;
+    let named = |field: &'static str, p: &Path| {
+        std::fs::read_to_string(p).map_err(|cause| DaemonError::Named {
+            config: path.to_path_buf(),
+            field,
+            path: p.to_path_buf(),
+            cause,
+        })
+    };
+    let catalog = parse_catalog(
+        &named("daemon.catalog", &cfg.catalog)?,
+        &cfg.catalog.display().to_string(),
+    )?;
     let mut fixed = Vec::new();
     for (index, f) in cfg.daemon.fixed.iter().enumerate() {
         let bad = |message: String| DaemonError::Fixed {
@@ -153,7 +170,7 @@ fn load(path: &Path, env: &Env) -> Result<Loaded, DaemonError> {
     let classifier = match &cfg.daemon.camera_model {
         None => None,
         Some(_) => {
-            let text = read(&cfg.classifier)?;
+            let text = named("daemon.classifier", &cfg.classifier)?;
             Some(
                 crate::vision::classify::Classifier::from_json(
                     &text,
@@ -191,7 +208,7 @@ pub async fn run(config_path: &Path) -> Result<(), DaemonError> {
         demo = %station.demo,
         parts = station.parts().len(),
         state_dir = %loaded.cfg.state_dir.display(),
-        "resumed"
+        "demonstration open"
     );
 
     let (cam_tx, mut cam_rx) = mpsc::channel::<CameraEvent>(64);
@@ -221,7 +238,14 @@ pub async fn run(config_path: &Path) -> Result<(), DaemonError> {
                 cam_stop.clone(),
             ))
         }
-        _ => None,
+        _ => {
+            warn!(
+                "no [daemon.camera_model] in {}: the camera is off, parts come only over the \
+                 control socket",
+                config_path.display()
+            );
+            None
+        }
     };
 
     // Signals first, so none that arrives from here on is lost to its default action.
@@ -233,9 +257,9 @@ pub async fn run(config_path: &Path) -> Result<(), DaemonError> {
     let mut int = sig(SignalKind::interrupt())?;
 
     let sock_path = loaded.cfg.runtime_dir.join("ctl.sock");
-    let listener = control::bind(&sock_path).map_err(|source| DaemonError::Socket {
+    let listener = control::bind(&sock_path).map_err(|cause| DaemonError::Socket {
         path: sock_path.clone(),
-        source,
+        cause,
     })?;
     let (cmd_tx, mut cmd_rx) = mpsc::channel::<Command>(64);
     let server = tokio::spawn(control::serve(listener, cmd_tx));
@@ -361,6 +385,14 @@ pub async fn run(config_path: &Path) -> Result<(), DaemonError> {
                 send_pending_if_safe(&mut station, &mut ctx);
             }
             Some((req, reply)) = cmd_rx.recv() => {
+                // The operator's commands are logged as the signals are; parts log themselves.
+                let logged = match &req {
+                    Request::Finish => Some("ctl finish"),
+                    Request::Reset => Some("ctl reset"),
+                    Request::Undo => Some("ctl undo"),
+                    Request::Reload => Some("ctl reload"),
+                    _ => None,
+                };
                 let resp = match req {
                     Request::Status => {
                         let mut r = Response::ok(status_line(&station));
@@ -407,6 +439,9 @@ pub async fn run(config_path: &Path) -> Result<(), DaemonError> {
                     }
                     Request::Stall { .. } | Request::CrashOnPart => Response::err("test hooks are off"),
                 };
+                if let Some(what) = logged {
+                    log_response(what, &resp);
+                }
                 let _ = reply.send(resp);
             }
         }

@@ -55,7 +55,10 @@ pub(super) fn finish(st: &mut Station, ctx: &mut Ctx) -> Response {
                         steps: None,
                     };
                     match start_execution(st, ctx, program) {
-                        Ok(()) => Response::ok(format!("{} sent again", p.module)),
+                        Ok(()) => Response::ok(format!(
+                            "{} going to the controller again (`ctl status` follows it)",
+                            p.module
+                        )),
                         Err(e) => Response::err(e),
                     }
                 }
@@ -110,7 +113,11 @@ pub(super) fn finish(st: &mut Station, ctx: &mut Ctx) -> Response {
     }
     let module = program.module.clone();
     match start_execution(st, ctx, program) {
-        Ok(()) => Response::ok(format!("{module} written to {} and sent", path.display())),
+        // The send runs on: what the controller makes of it is not known yet.
+        Ok(()) => Response::ok(format!(
+            "{module} written to {}; going to the controller (`ctl status` follows it)",
+            path.display()
+        )),
         Err(e) => Response::err(e),
     }
 }
@@ -194,11 +201,23 @@ pub(super) fn executed(st: &mut Station, ctx: &mut Ctx, done: Executed, retry: &
         Ok(d) => (true, d, false),
         Err(e) => (false, e.detail, e.nothing_ran),
     };
+    let detail = match &st.pending_program {
+        Some(p) => keep_report(st.state_dir(), &p.module, detail),
+        None => detail,
+    };
     if ok {
         info!(demo = %st.demo, "executed: {detail}");
         *ctx.backoff = retry.initial;
     } else if nothing_ran {
-        warn!(demo = %st.demo, "not delivered, retrying in {:?}: {detail}", *ctx.backoff);
+        let attempt = st
+            .pending_program
+            .as_ref()
+            .map_or(1, |p| p.failed_deliveries + 1);
+        warn!(
+            demo = %st.demo,
+            "not delivered (attempt {attempt}), retrying in {:?}: {detail}",
+            *ctx.backoff
+        );
         *ctx.retry_at = Some(Instant::now() + *ctx.backoff);
         *ctx.backoff = (*ctx.backoff * 2).min(retry.max);
     } else {
@@ -216,4 +235,35 @@ pub(super) fn executed(st: &mut Station, ctx: &mut Ctx, done: Executed, retry: &
 pub(super) struct RetryPolicy {
     pub(super) initial: Duration,
     pub(super) max: Duration,
+}
+
+/// A simulator's report carries the whole joint trajectory (hundreds of kB a run): that goes
+/// to `programs/<module>.report.json` in full, and what is logged, journalled and shown in
+/// `ctl status` is the report without it, naming the file. The parts' poses stay, for the
+/// verdicts. Anything else, or a file that cannot be written, is kept as it came.
+fn keep_report(state_dir: &std::path::Path, module: &str, detail: String) -> String {
+    let Ok(serde_json::Value::Object(mut report)) = serde_json::from_str(&detail) else {
+        return detail;
+    };
+    let Some(samples) = report
+        .get("trajectory")
+        .and_then(|t| t.as_array())
+        .map(Vec::len)
+    else {
+        return detail;
+    };
+    let path = state_dir
+        .join("programs")
+        .join(format!("{module}.report.json"));
+    if let Err(e) = write_atomically(&path, detail.as_bytes()) {
+        warn!(
+            "{}: {e}; the report is kept whole in the journal",
+            path.display()
+        );
+        return detail;
+    }
+    report.remove("trajectory");
+    report.insert("trajectory_samples".into(), samples.into());
+    report.insert("report_file".into(), path.display().to_string().into());
+    serde_json::Value::Object(report).to_string()
 }

@@ -47,7 +47,10 @@ pub struct Counters {
     pub demonstrations: u64,
     pub programs_emitted: u64,
     pub programs_sent: u64,
+    /// Modules the controller ran and reported failed, and plans that could not be made.
     pub programs_failed: u64,
+    /// Sends that never reached the controller (each retried after a pause).
+    pub deliveries_failed: u64,
 }
 
 pub struct Station {
@@ -81,6 +84,8 @@ pub struct PendingProgram {
     pub entry: String,
     pub path: String,
     pub state: SendState,
+    /// Sends of it so far that never reached the controller.
+    pub failed_deliveries: u64,
 }
 
 /// Where a written module stands with the controller.
@@ -106,9 +111,9 @@ impl Station {
         state_dir: &Path,
         demo_prefix: &str,
     ) -> Result<Station, StationError> {
-        std::fs::create_dir_all(state_dir).map_err(|source| JournalError::Io {
+        std::fs::create_dir_all(state_dir).map_err(|cause| JournalError::Io {
             path: state_dir.to_path_buf(),
-            source,
+            cause,
         })?;
         let path = state_dir.join("journal.jsonl");
         let (journal, entries) = Journal::open(&path)?;
@@ -410,6 +415,11 @@ impl Station {
         match &e {
             Entry::Program { .. } => self.counters.programs_emitted += 1,
             Entry::Executed { ok: true, .. } => self.counters.programs_sent += 1,
+            Entry::Executed {
+                ok: false,
+                nothing_ran: true,
+                ..
+            } => self.counters.deliveries_failed += 1,
             Entry::Executed { ok: false, .. } | Entry::Failed { .. } => {
                 self.counters.programs_failed += 1
             }
@@ -433,6 +443,7 @@ impl Station {
                     entry: entry.clone(),
                     path: path.clone(),
                     state: SendState::NotSent,
+                    failed_deliveries: 0,
                 })
             }
             Entry::Sending { .. } => {
@@ -449,6 +460,7 @@ impl Station {
                     self.pending_program = None;
                 } else if let Some(p) = &mut self.pending_program {
                     p.state = if *nothing_ran {
+                        p.failed_deliveries += 1;
                         SendState::Retry
                     } else {
                         SendState::Failed

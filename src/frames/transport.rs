@@ -49,7 +49,14 @@ fn err<E: std::fmt::Debug>(what: &'static str, service: &str) -> impl FnOnce(E) 
     }
 }
 
+/// iceoryx2 warns on stderr that it runs without a config file, which it is meant to here;
+/// its own errors still show, and `IOX2_LOG_LEVEL` still sets its level.
+fn quiet_iceoryx2() {
+    set_log_level_from_env_or(LogLevel::Error);
+}
+
 fn node(service: &str) -> Result<Node<ipc::Service>, TransportError> {
+    quiet_iceoryx2();
     NodeBuilder::new()
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<ipc::Service>()
@@ -59,6 +66,7 @@ fn node(service: &str) -> Result<Node<ipc::Service>, TransportError> {
 /// Removes the stale resources of every dead iceoryx2 node (say, a camera process that was
 /// killed), so that its service can be opened afresh. Returns how many were cleaned.
 pub fn cleanup_dead_nodes() -> u64 {
+    quiet_iceoryx2();
     let mut cleaned = 0;
     let _ = Node::<ipc::Service>::list(Config::global_config(), |state| {
         if let NodeState::Dead(view) = state {

@@ -31,6 +31,12 @@ fn control_socket_commands_drive_a_demonstration() {
     assert!(r["error"].as_str().unwrap().contains("gear"), "{r}");
     let r = d.ctl(json!({"cmd": "nonsense"}));
     assert_eq!(r["ok"], false);
+    let e = r["error"].as_str().unwrap();
+    assert!(
+        e.contains("nonsense") && e.contains("reload and add"),
+        "{e}"
+    );
+    assert!(!e.contains("stall"), "the test hooks are not offered: {e}");
 
     let r = d.ctl(json!({"cmd": "undo"}));
     assert_eq!(r["ok"], true, "{r}");
@@ -120,6 +126,11 @@ fn reload_over_the_socket_rejects_a_bad_file_and_keeps_the_old() {
             .unwrap()
             .contains("daemon.idle_finish_s"),
         "{r}"
+    );
+    let log = std::fs::read_to_string(dir.join("daemon.log")).unwrap();
+    assert!(
+        log.contains("ctl reload: configuration rejected"),
+        "the daemon's log says so too: {log}"
     );
     std::fs::write(dir.join("cell.toml"), config_text("idle_finish_s = 5")).unwrap();
     assert_eq!(d.ctl(json!({"cmd": "reload"}))["ok"], true);

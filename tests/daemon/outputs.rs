@@ -72,6 +72,32 @@ fn finish_plans_emits_and_runs_the_module_and_an_unreachable_controller_is_retri
     let st = d.status();
     assert!(st["pending_program"].is_null(), "{st}");
     assert_eq!(st["counters"]["programs_sent"], 1);
+    // Attempts that never reached the controller are not programs that failed.
+    assert_eq!(st["counters"]["programs_failed"], 0, "{}", st["counters"]);
+    assert!(st["counters"]["deliveries_failed"].as_u64() >= Some(1));
+    // The sim's trajectory is kept in a file of its own, not in the journal and status.
+    let detail = st["last_execution"]["detail"].as_str().unwrap();
+    let summary: serde_json::Value = serde_json::from_str(detail).unwrap();
+    let placed = observed_parts(3, 5).len();
+    assert_eq!(
+        summary["parts"].as_array().unwrap().len(),
+        placed,
+        "{detail}"
+    );
+    assert!(summary.get("trajectory").is_none());
+    let full = std::fs::read_to_string(summary["report_file"].as_str().unwrap()).unwrap();
+    let full: serde_json::Value = serde_json::from_str(&full).unwrap();
+    let samples = full["trajectory"].as_array().unwrap().len();
+    assert!(samples > 10 && summary["trajectory_samples"] == samples);
+    let file_len = std::fs::metadata(summary["report_file"].as_str().unwrap())
+        .unwrap()
+        .len();
+    assert!(10 * detail.len() < file_len as usize, "{detail}");
+    let journal = std::fs::read_to_string(dir.join("state/journal.jsonl")).unwrap();
+    assert!(
+        !journal.contains("joints_deg"),
+        "the journal holds no trajectory"
+    );
     let _ = sim.kill();
     let _ = sim.wait();
 }

@@ -1,6 +1,7 @@
 //! systemd's side of the daemon: READY, STATUS and watchdog pings over a notify socket of
-//! the test's own (and their absence when the main loop is stuck), and the shipped unit
-//! file checked by systemd-analyze. The service manager is stood in for, not needed.
+//! the test's own (and their absence when the main loop is stuck), the shipped unit file
+//! checked by systemd-analyze, and the shipped configuration installed as
+//! docs/operations.md says. The service manager is stood in for, not needed.
 
 use std::io::{BufRead, BufReader, Write};
 use std::os::unix::net::{UnixDatagram, UnixStream};
@@ -130,4 +131,51 @@ fn the_systemd_unit_verifies() {
         "systemd-analyze verify: {}",
         String::from_utf8_lossy(&out.stderr)
     );
+}
+
+#[test]
+fn the_shipped_configuration_installed_as_operations_md_says_starts_with_its_camera() {
+    // docs/operations.md copies the configuration to /etc/teachcell with the URDF beside it
+    // and rewrites the URDF's path: done here in a directory of the test's own, with the
+    // doc's own sed expression, the daemon must start on it and open its camera.
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let doc = std::fs::read_to_string(root.join("docs/operations.md")).unwrap();
+    let copy = doc
+        .lines()
+        .find(|l| l.starts_with("sudo install") && l.contains("config/cell.toml"))
+        .expect("the install step of the configuration");
+    let sed = doc
+        .lines()
+        .find(|l| l.starts_with("sudo sed -i 's#"))
+        .expect("the install step of the URDF's path");
+    let expr: Vec<&str> = sed.split('\'').nth(1).unwrap().split('#').collect();
+    let (from, to) = (expr[1].trim_start_matches('^'), expr[2]);
+
+    let dir = tmp("installed");
+    let cell = std::fs::read_to_string(root.join("config/cell.toml")).unwrap();
+    // The files the shipped configuration names are among those installed.
+    for f in ["parts.toml", "classifier.json"] {
+        assert!(cell.contains(&format!("\"{f}\"")), "cell.toml names {f}");
+        assert!(copy.contains(&format!("config/{f}")), "{copy}");
+        std::fs::copy(root.join("config").join(f), dir.join(f)).unwrap();
+    }
+    assert!(cell.contains(from), "cell.toml has {from}");
+    let installed = cell.replacen(from, to, 1).replace(
+        "camera = \"top\"",
+        &format!("camera = \"i{}\"", std::process::id()),
+    );
+    std::fs::write(dir.join("cell.toml"), &installed).unwrap();
+    let urdf = teachcell::cell::parse_cell(&installed, "cell.toml")
+        .unwrap()
+        .robot
+        .urdf
+        .unwrap();
+    std::fs::create_dir_all(dir.join(&urdf).parent().unwrap()).unwrap();
+    std::fs::copy(root.join("robots/irb120_3_58.urdf"), dir.join(&urdf)).unwrap();
+
+    let mut d = Daemon::start(&dir, &[]);
+    let st = d.status();
+    assert_eq!(st["frames"]["camera"], true, "{st}");
+    d.signal("TERM");
+    assert!(d.wait_exit().success());
 }
