@@ -2,7 +2,7 @@
 //! runtime with its configuration errors as bad input, and the client that drives a
 //! running daemon over its control socket.
 
-use crate::{read, BadInput, CtlArg};
+use crate::{BadInput, CtlArg};
 use std::path::{Path, PathBuf};
 
 fn runtime() -> anyhow::Result<tokio::runtime::Runtime> {
@@ -42,20 +42,28 @@ pub fn ctl(
     config: &Path,
     json: bool,
 ) -> anyhow::Result<()> {
-    use teachcell::daemon::config::{parse_daemon_config, Env};
+    use teachcell::daemon::config::{control_sockets, Env};
     use teachcell::daemon::control::{request, Request};
     let socket = match socket {
         Some(s) => s,
         None => {
-            let env = Env::from_process();
-            match &env.runtime_directory {
-                Some(d) => d.join("ctl.sock"),
+            // The first socket that is there; a configuration that cannot be read only
+            // leaves its own candidate out.
+            let text = std::fs::read_to_string(config).ok();
+            let tried = control_sockets(text.as_deref(), config, &Env::from_process());
+            match tried.iter().find(|p| p.exists()) {
+                Some(p) => p.clone(),
                 None => {
-                    let text = read(config)?;
-                    parse_daemon_config(&text, config, &env)
-                        .map_err(|e| BadInput(e.to_string()))?
-                        .runtime_dir
-                        .join("ctl.sock")
+                    let list: Vec<String> = tried.iter().map(|p| p.display().to_string()).collect();
+                    let unread = match text {
+                        None => format!(" ({} could not be read)", config.display()),
+                        Some(_) => String::new(),
+                    };
+                    anyhow::bail!(
+                        "no control socket at {}{unread}; is the daemon running? \
+                         (--socket PATH names it)",
+                        list.join(", ")
+                    );
                 }
             }
         }

@@ -6,7 +6,7 @@
 
 mod parse;
 
-pub use parse::{parse_cell, CellError, CELL_FORMAT};
+pub use parse::{parse_cell, CellError, CELL_FORMAT, CELL_SECTIONS};
 
 use crate::arm::collision::{CellCollider, GripperGeometry, PlacedPart};
 use crate::arm::Robot;

@@ -14,6 +14,17 @@ pub const CELL_FORMAT: &str = "teachcell.cell/1";
 pub type CellError = ReadError;
 
 /// Reads and validates a cell configuration; `file` only names the source in errors.
+/// The top-level keys the cell reader takes; the daemon's own sections are beside them.
+pub const CELL_SECTIONS: [&str; 7] = [
+    "format",
+    "robot",
+    "table",
+    "work_object",
+    "motion",
+    "gripper",
+    "feeder",
+];
+
 pub fn parse_cell(text: &str, file: &str) -> Result<CellConfig, CellError> {
     let cx = Doc::new(text, file);
     let root_value = cx.parse()?;

@@ -53,7 +53,7 @@ pub enum Phase {
 
 #[derive(Debug, thiserror::Error)]
 pub enum ClientError {
-    #[error("cannot reach {addr}: {last} (attempts: {attempts})")]
+    #[error("cannot reach {addr}: {last}{}", attempts_note(*.attempts))]
     Unreachable {
         addr: String,
         attempts: u32,
@@ -99,6 +99,16 @@ pub enum ClientError {
         phase: Phase,
         source: std::io::Error,
     },
+}
+
+/// A caller that retries on its own (the daemon, one attempt a call) counts its attempts
+/// itself; only the client's own retries are worth naming.
+fn attempts_note(attempts: u32) -> String {
+    if attempts > 1 {
+        format!(" ({attempts} attempts)")
+    } else {
+        String::new()
+    }
 }
 
 impl ClientError {

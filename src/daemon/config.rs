@@ -214,18 +214,7 @@ pub fn parse_daemon_config(
             base.join(p)
         }
     };
-    let state_dir = d
-        .state_dir
-        .as_deref()
-        .map(resolve)
-        .or_else(|| env.state_directory.clone())
-        .unwrap_or_else(|| base.join("state"));
-    let runtime_dir = d
-        .runtime_dir
-        .as_deref()
-        .map(resolve)
-        .or_else(|| env.runtime_directory.clone())
-        .unwrap_or_else(|| state_dir.clone());
+    let (state_dir, runtime_dir) = dirs(d.state_dir.clone(), d.runtime_dir.clone(), &base, env);
     Ok(DaemonConfig {
         file: file.to_path_buf(),
         catalog: resolve(&d.catalog),
@@ -235,6 +224,74 @@ pub fn parse_daemon_config(
         state_dir,
         runtime_dir,
     })
+}
+
+/// Top-level keys of the configuration that nothing reads: a misspelt `[controler]` would
+/// otherwise leave the controller at its default address without a word.
+pub fn unknown_sections(text: &str) -> Vec<String> {
+    let Ok(table) = toml::from_str::<toml::Table>(text) else {
+        return Vec::new();
+    };
+    let known =
+        |k: &str| crate::cell::CELL_SECTIONS.contains(&k) || k == "daemon" || k == "controller";
+    table.keys().filter(|k| !known(k)).cloned().collect()
+}
+
+/// Where the unit's `RuntimeDirectory=teachcell` puts the control socket.
+pub const UNIT_SOCKET: &str = "/run/teachcell/ctl.sock";
+
+/// Only the two directories of `[daemon]`, for `teachcell ctl`: a configuration the daemon
+/// would reject elsewhere must not keep the operator from reaching the daemon (to reload a
+/// mended one, or to see what it runs on).
+#[derive(Debug, Default, Deserialize)]
+struct DirsOnly {
+    #[serde(default)]
+    daemon: DirsSection,
+}
+
+#[derive(Debug, Default, Deserialize)]
+struct DirsSection {
+    state_dir: Option<PathBuf>,
+    runtime_dir: Option<PathBuf>,
+}
+
+/// The control sockets `teachcell ctl` may find the daemon on, most likely first: under
+/// `$RUNTIME_DIRECTORY` (systemd sets it for the daemon, a shell of the unit's user may too),
+/// the runtime directory the configuration `text` at `file` gives (as the daemon resolves
+/// it; None when it cannot be read), and the unit's own `/run/teachcell/ctl.sock`.
+pub fn control_sockets(text: Option<&str>, file: &Path, env: &Env) -> Vec<PathBuf> {
+    let mut out = Vec::new();
+    if let Some(d) = &env.runtime_directory {
+        out.push(d.join("ctl.sock"));
+    }
+    if let Some(d) = text.and_then(|t| toml::from_str::<DirsOnly>(t).ok()) {
+        let base = file.parent().map(Path::to_path_buf).unwrap_or_default();
+        let (_, runtime) = dirs(d.daemon.state_dir, d.daemon.runtime_dir, &base, env);
+        out.push(runtime.join("ctl.sock"));
+    }
+    out.push(PathBuf::from(UNIT_SOCKET));
+    out.dedup();
+    out
+}
+
+/// The state and runtime directories as the daemon takes them: the configuration's
+/// (relative to its folder), else systemd's, else `state/` beside the file.
+fn dirs(
+    state: Option<PathBuf>,
+    runtime: Option<PathBuf>,
+    base: &Path,
+    env: &Env,
+) -> (PathBuf, PathBuf) {
+    let resolve = |p: PathBuf| if p.is_absolute() { p } else { base.join(p) };
+    let state = state
+        .map(resolve)
+        .or_else(|| env.state_directory.clone())
+        .unwrap_or_else(|| base.join("state"));
+    let runtime = runtime
+        .map(resolve)
+        .or_else(|| env.runtime_directory.clone())
+        .unwrap_or_else(|| state.clone());
+    (state, runtime)
 }
 
 fn is_rapid_suffix(s: &str) -> bool {
@@ -302,5 +359,43 @@ mod tests {
         )
         .unwrap_err();
         assert!(e.to_string().contains("finsh"), "{e}");
+    }
+
+    #[test]
+    fn ctl_finds_the_socket_whatever_else_the_file_gets_wrong() {
+        // A mistake the daemon refuses must not keep `ctl` from it.
+        let text = "[daemon]\nruntime_dir = \"/run/x\"\n[controller]\nretry_max_s = \"soon\"\n";
+        let file = Path::new("/etc/teachcell/cell.toml");
+        assert!(parse_daemon_config(text, file, &Env::default()).is_err());
+        let s = control_sockets(Some(text), file, &Env::default());
+        assert_eq!(
+            s,
+            [PathBuf::from("/run/x/ctl.sock"), PathBuf::from(UNIT_SOCKET)]
+        );
+        // systemd's directory first; a file that cannot be read leaves its own out; the
+        // state directory beside the file when none is named.
+        let env = Env {
+            state_directory: None,
+            runtime_directory: Some("/run/y".into()),
+        };
+        let s = control_sockets(None, file, &env);
+        assert_eq!(
+            s,
+            [PathBuf::from("/run/y/ctl.sock"), PathBuf::from(UNIT_SOCKET)]
+        );
+        let s = control_sockets(Some(""), file, &Env::default());
+        assert_eq!(s[0], PathBuf::from("/etc/teachcell/state/ctl.sock"));
+    }
+
+    #[test]
+    fn a_misspelt_section_is_found() {
+        let text = include_str!("../../config/cell.toml");
+        assert!(
+            unknown_sections(text).is_empty(),
+            "{:?}",
+            unknown_sections(text)
+        );
+        let text = text.replace("[controller]", "[controler]");
+        assert_eq!(unknown_sections(&text), ["controler"]);
     }
 }

@@ -121,6 +121,12 @@ fn load(path: &Path, env: &Env) -> Result<Loaded, DaemonError> {
     };
     let text = read(path)?;
     let cfg = parse_daemon_config(&text, path, env)?;
+    for name in super::config::unknown_sections(&text) {
+        warn!(
+            "{}: [{name}] is no section teachcell reads: ignored (misspelt?)",
+            path.display()
+        );
+    }
     let cell_programmer =
         super::programmer::CellProgrammer::from_config(&text, path, &cfg.controller)
             .map_err(DaemonError::Cell)?;
@@ -307,7 +313,7 @@ pub async fn run(config_path: &Path) -> Result<(), DaemonError> {
     // A module written before a restart but not run through is sent again where safe.
     send_pending_if_safe(&mut station, &mut ctx);
     notifier.ready(&status_line(&station));
-    info!(socket = %sock_path.display(), "ready");
+    info!(socket = %sock_path.display(), controller = %loaded.cfg.controller.address, "ready");
 
     loop {
         let idle_deadline = (loaded.cfg.daemon.finish == FinishTrigger::Idle
