@@ -159,9 +159,7 @@ impl Station {
             st.pending_program = None;
             st.last_execution = None;
             st.reference = None;
-            st.rebuild(Scene {
-                parts: st.fixed.clone(),
-            });
+            // The graph is still the fixed parts' alone: replay builds it only at its end.
         }
         if st.demo.is_empty() {
             let demo = st.next_demo_name();
