@@ -29,8 +29,6 @@ pub fn run_daemon(config: &Path) -> anyhow::Result<()> {
             DaemonError::Read { .. }
             | DaemonError::Named { .. }
             | DaemonError::Config(_)
-            | DaemonError::Catalog(_)
-            | DaemonError::Fixed { .. }
             | DaemonError::Cell(_) => BadInput(e.to_string()).into(),
             e => anyhow::Error::from(e),
         })

@@ -261,8 +261,10 @@ impl Station {
                 exec["detail"]
             );
         }
-        let report: Value = serde_json::from_str(exec["detail"].as_str().unwrap_or("{}"))
-            .context("the sim's report")?;
+        let report = &exec["report"];
+        if !report.is_object() {
+            bail!("the controller's report is not the sim's: {exec}");
+        }
         let catalog_path = root().join("config/parts.toml");
         let catalog = teachcell::catalog::parse_catalog(
             &std::fs::read_to_string(&catalog_path)?,

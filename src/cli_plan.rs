@@ -2,7 +2,7 @@
 //! files — the catalogue, a result, the cell configuration and the arm it names — with
 //! bad input mapped to `BadInput` (exit 2).
 
-use crate::{load_catalog, read, write_atomically, BadInput};
+use crate::{load_catalog, load_cell, read, write_atomically, BadInput};
 use anyhow::Context;
 use std::path::Path;
 
@@ -16,8 +16,7 @@ pub fn plan_command(
     let cat = load_catalog(catalog)?;
     let res = teachcell::scene::parse_result(&read(result)?, &result.display().to_string())
         .map_err(|e| BadInput(e.to_string()))?;
-    let cell = teachcell::cell::parse_cell(&read(config)?, &config.display().to_string())
-        .map_err(|e| BadInput(e.to_string()))?;
+    let cell = load_cell(config)?;
     let robot = teachcell::cell::load_robot(&cell, config).map_err(|e| BadInput(e.to_string()))?;
     let stem = result
         .file_stem()
@@ -58,8 +57,7 @@ pub fn run_sim(
     realtime: f64,
 ) -> anyhow::Result<()> {
     let cat = load_catalog(catalog)?;
-    let cell = teachcell::cell::parse_cell(&read(config)?, &config.display().to_string())
-        .map_err(|e| BadInput(e.to_string()))?;
+    let cell = load_cell(config)?;
     let robot = teachcell::cell::load_robot(&cell, config).map_err(|e| BadInput(e.to_string()))?;
     let fixed = match fixed_from {
         Some(p) => teachcell::scene::parse_result(&read(p)?, &p.display().to_string())

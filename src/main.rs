@@ -5,7 +5,7 @@ use anyhow::Context;
 use clap::{Parser, Subcommand, ValueEnum};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
-use teachcell::catalog::{parse_catalog, Catalog};
+use teachcell::catalog::{parse_catalog, parse_catalog_noting, Catalog};
 use teachcell::graph::CompatCache;
 use teachcell::infer::{infer, Method, Options, Prior};
 use teachcell::scene::{parse_scene, write_result};
@@ -296,7 +296,27 @@ fn read(path: &Path) -> anyhow::Result<String> {
 
 fn load_catalog(path: &Path) -> anyhow::Result<Catalog> {
     let text = read(path)?;
-    parse_catalog(&text, &path.display().to_string()).map_err(|e| BadInput(e.to_string()).into())
+    let (catalog, unread) = parse_catalog_noting(&text, &path.display().to_string())
+        .map_err(|e| BadInput(e.to_string()))?;
+    warn_unread(&unread);
+    Ok(catalog)
+}
+
+/// Keys a reader ignored, on stderr: the command goes on (formats.md §0), the operator
+/// learns of the slip.
+fn warn_unread(unread: &[teachcell::tomldoc::ReadError]) {
+    for w in unread {
+        eprintln!("warning: {w}");
+    }
+}
+
+/// The cell configuration at `path`, its unknown keys warned of.
+fn load_cell(path: &Path) -> anyhow::Result<teachcell::cell::CellConfig> {
+    let (cell, unread) =
+        teachcell::cell::parse_cell_noting(&read(path)?, &path.display().to_string())
+            .map_err(|e| BadInput(e.to_string()))?;
+    warn_unread(&unread);
+    Ok(cell)
 }
 
 fn load_scenario(path: &Path) -> anyhow::Result<teachcell::camsim::Scenario> {

@@ -5,6 +5,8 @@
 //! rule of formats.md §0 about values (finite numbers, unit vectors and quaternions within
 //! 1e-6, integer literals where numbers go) lives here once.
 
+use std::cell::RefCell;
+use std::collections::BTreeSet;
 use std::fmt;
 use std::ops::Range;
 
@@ -41,15 +43,6 @@ fn fmt_path(path: &str) -> String {
 
 pub type Res<T> = Result<T, ReadError>;
 
-impl ReadError {
-    /// The problem without the file's name: `line {line}: {path}: {message}`, for readers
-    /// whose own errors name the file.
-    pub fn detail(&self) -> String {
-        let line = self.line.map(|l| format!("line {l}: ")).unwrap_or_default();
-        format!("{line}{}{}", fmt_path(&self.path), self.message)
-    }
-}
-
 /// A TOML file read through serde derive (the daemon's sections, camsim's scenarios), its
 /// errors as `ReadError`: the field's path as serde walked it (`controller.retry_max_s`,
 /// `part[0]` for a field missing from the first `[[part]]`) and the line toml found the
@@ -60,13 +53,43 @@ pub fn from_str<T: serde::de::DeserializeOwned>(text: &str, file: &str) -> Res<T
         file: file.to_string(),
         path,
         line: e.span().map(|s| doc.line_of(s.start)),
-        message: e.message().trim_end().to_string(),
+        message: doc.with_key(e),
     };
     let de = toml::Deserializer::parse(text).map_err(|e| fail(&e, String::new()))?;
     serde_path_to_error::deserialize(de).map_err(|e| {
         let path = e.path().to_string();
         fail(e.inner(), if path == "." { String::new() } else { path })
     })
+}
+
+/// The line of the key at `path` (`daemon.camera`, `daemon.fixed[1].id`) in `text`: for
+/// the checks made after a serde read, which keeps no lines. None when the text does not
+/// parse or has no such key.
+pub fn line_of_path(text: &str, path: &str) -> Option<usize> {
+    let root = DeTable::parse(text).ok()?.into_inner();
+    let mut value = &DeValue::Table(root);
+    let mut line = None;
+    let doc = Doc::new(text, "");
+    for segment in path.split('.') {
+        let mut parts = segment.split('[');
+        let key = parts.next()?;
+        let DeValue::Table(t) = value else {
+            return None;
+        };
+        let (k, v) = t.get_key_value(key)?;
+        line = Some(doc.line_of(k.span().start));
+        value = v.get_ref();
+        for index in parts {
+            let i: usize = index.strip_suffix(']')?.parse().ok()?;
+            let DeValue::Array(a) = value else {
+                return None;
+            };
+            let item = a.get(i)?;
+            line = Some(doc.line_of(item.span().start));
+            value = item.get_ref();
+        }
+    }
+    line
 }
 
 /// A value in the document together with where it is: its path and its line.
@@ -82,11 +105,18 @@ pub struct Node<'a, 'i> {
 pub struct Doc<'t> {
     text: &'t str,
     file: &'t str,
+    /// Every path the reader asked for, present or not, and every array item it walked:
+    /// what `unread` leaves out.
+    asked: RefCell<BTreeSet<String>>,
 }
 
 impl<'t> Doc<'t> {
     pub fn new(text: &'t str, file: &'t str) -> Self {
-        Doc { text, file }
+        Doc {
+            text,
+            file,
+            asked: RefCell::new(BTreeSet::new()),
+        }
     }
 
     /// The document's root table, or its syntax error.
@@ -95,7 +125,7 @@ impl<'t> Doc<'t> {
             file: self.file.to_string(),
             path: String::new(),
             line: e.span().map(|s| self.line_of(s.start)),
-            message: format!("TOML syntax error: {}", e.message()),
+            message: format!("TOML syntax error: {}", self.with_key(&e)),
         })?;
         Ok(DeValue::Table(doc.into_inner()))
     }
@@ -108,6 +138,23 @@ impl<'t> Doc<'t> {
             path: String::new(),
             line: None,
             start: 0,
+        }
+    }
+
+    /// toml's message, with the key it is about when it says only "duplicate key": the
+    /// span is the second key's, which is the one to delete or rename.
+    fn with_key(&self, e: &toml::de::Error) -> String {
+        let message = e.message().trim_end();
+        let key = e
+            .span()
+            .and_then(|s| self.text.get(s))
+            .map(str::trim)
+            .filter(|k| !k.is_empty() && !k.contains('\n'));
+        match key {
+            Some(k) if message.starts_with("duplicate key") && !message.contains(k) => {
+                format!("{message} `{k}`")
+            }
+            _ => message.to_string(),
         }
     }
 
@@ -166,9 +213,11 @@ impl<'t> Doc<'t> {
     /// looks for it even when the value spans several lines.
     pub fn field<'a, 'i>(&self, parent: &Node<'a, 'i>, key: &str) -> Res<Option<Node<'a, 'i>>> {
         let table = self.table(parent)?;
+        let path = Self::child_path(parent, key);
+        self.asked.borrow_mut().insert(path.clone());
         Ok(table.get_key_value(key).map(|(k, v)| Node {
             value: v.get_ref(),
-            path: Self::child_path(parent, key),
+            path,
             line: Some(self.line_of(k.span().start)),
             start: k.span().start,
         }))
@@ -178,21 +227,33 @@ impl<'t> Doc<'t> {
     pub fn req<'a, 'i>(&self, parent: &Node<'a, 'i>, key: &str) -> Res<Node<'a, 'i>> {
         match self.field(parent, key)? {
             Some(n) => Ok(n),
-            None => self.err(
-                &Self::child_path(parent, key),
-                parent.line,
-                "missing required field",
-            ),
+            None => {
+                let near = self
+                    .table(parent)?
+                    .keys()
+                    .map(|k| k.get_ref().as_ref())
+                    .find(|k| is_near(k, key));
+                let message = match near {
+                    Some(k) => format!("missing required field (the table has `{k}`: misspelt?)"),
+                    None => "missing required field".to_string(),
+                };
+                self.err(&Self::child_path(parent, key), parent.line, message)
+            }
         }
     }
 
     pub fn array<'a, 'i>(&self, node: &Node<'a, 'i>) -> Res<Vec<Node<'a, 'i>>> {
         match node.value {
-            DeValue::Array(a) => Ok(a
-                .iter()
-                .enumerate()
-                .map(|(i, v)| self.node(v.get_ref(), format!("{}[{i}]", node.path), v.span()))
-                .collect()),
+            DeValue::Array(a) => {
+                let items: Vec<_> = a
+                    .iter()
+                    .enumerate()
+                    .map(|(i, v)| self.node(v.get_ref(), format!("{}[{i}]", node.path), v.span()))
+                    .collect();
+                let mut asked = self.asked.borrow_mut();
+                asked.extend(items.iter().map(|n| n.path.clone()));
+                Ok(items)
+            }
             other => self.fail(node, format!("expected an array, found {}", a_type(other))),
         }
     }
@@ -320,6 +381,77 @@ impl<'t> Doc<'t> {
     }
 }
 
+impl Doc<'_> {
+    /// The keys inside the tables under `sections` that the reader walked but never asked
+    /// for, each as a warning at its line: formats.md §0 has readers ignore unknown keys, so
+    /// a misspelt optional key (`urdff`) would otherwise fall back to its default without a
+    /// word. Call after the read. Tables the reader never entered, and the sections'
+    /// siblings (other components' sections of a shared file), are left alone.
+    pub fn unread(&self, root: &DeValue, sections: &[&str]) -> Vec<ReadError> {
+        let mut out = Vec::new();
+        let DeValue::Table(top) = root else {
+            return out;
+        };
+        for (k, v) in top {
+            let key: &str = k.get_ref().as_ref();
+            if sections.contains(&key) && self.asked.borrow().contains(key) {
+                self.unread_below(v.get_ref(), key, &mut out);
+            }
+        }
+        out
+    }
+
+    fn unread_below(&self, value: &DeValue, path: &str, out: &mut Vec<ReadError>) {
+        match value {
+            DeValue::Table(t) => {
+                for (k, v) in t {
+                    let key: &str = k.get_ref().as_ref();
+                    let child = format!("{path}.{key}");
+                    if self.asked.borrow().contains(&child) {
+                        self.unread_below(v.get_ref(), &child, out);
+                        continue;
+                    }
+                    let prefix = format!("{path}.");
+                    let near = self
+                        .asked
+                        .borrow()
+                        .iter()
+                        .filter_map(|a| a.strip_prefix(&prefix))
+                        .filter(|a| !a.contains(['.', '[']))
+                        .find(|a| is_near(a, key))
+                        .map(str::to_string);
+                    let message = match near {
+                        Some(n) => format!("unknown key, ignored (misspelt `{n}`?)"),
+                        None => "unknown key, ignored".to_string(),
+                    };
+                    out.push(ReadError {
+                        file: self.file.to_string(),
+                        path: child,
+                        line: Some(self.line_of(k.span().start)),
+                        message,
+                    });
+                }
+            }
+            DeValue::Array(a) => {
+                for (i, v) in a.iter().enumerate() {
+                    let child = format!("{path}[{i}]");
+                    if self.asked.borrow().contains(&child) {
+                        self.unread_below(v.get_ref(), &child, out);
+                    }
+                }
+            }
+            _ => {}
+        }
+    }
+}
+
+/// Whether `a` reads as a slip of the keyboard for `b`: a letter or two off, or the same
+/// but for case and underscores.
+fn is_near(a: &str, b: &str) -> bool {
+    let fold = |s: &str| s.replace('_', "").to_ascii_lowercase();
+    a != b && (fold(a) == fold(b) || strsim::damerau_levenshtein(a, b) <= 2.min(b.len() / 3))
+}
+
 /// A TOML type with its article, for messages.
 fn a_type(v: &DeValue) -> &'static str {
     match v {
@@ -330,5 +462,31 @@ fn a_type(v: &DeValue) -> &'static str {
         DeValue::Datetime(_) => "a datetime",
         DeValue::Array(_) => "an array",
         DeValue::Table(_) => "a table",
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_path_finds_its_key_in_tables_and_arrays_of_tables() {
+        let text = "[daemon]\ncamera = \"top\"\n\n[[daemon.fixed]]\nid = \"a\"\n\n[[daemon.fixed]]\nid = \"b\"\npose = { t = [0, 0, 0], q = [1, 0, 0, 0] }\n";
+        assert_eq!(line_of_path(text, "daemon.camera"), Some(2));
+        assert_eq!(line_of_path(text, "daemon.fixed[1].id"), Some(8));
+        assert_eq!(line_of_path(text, "daemon.fixed[1].pose.q"), Some(9));
+        assert_eq!(line_of_path(text, "daemon.fixed[2].id"), None);
+        assert_eq!(line_of_path(text, "daemon.catalog"), None);
+        assert_eq!(line_of_path("[daemon", "daemon"), None);
+    }
+
+    #[test]
+    fn a_slip_is_near_and_another_word_is_not() {
+        assert!(is_near("urdff", "urdf"));
+        assert!(is_near("aproach_mm", "approach_mm"));
+        assert!(is_near("tcpmms", "tcp_mm_s"));
+        assert!(!is_near("name", "type"));
+        assert!(!is_near("t", "q"));
+        assert!(!is_near("urdf", "urdf"));
     }
 }

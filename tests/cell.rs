@@ -2,7 +2,7 @@
 //! components' sections are ignored, and bad input names file, field and line.
 
 use proptest::prelude::*;
-use teachcell::cell::parse_cell;
+use teachcell::cell::{parse_cell, parse_cell_noting};
 use teachcell::plan::parse_plan;
 
 const CELL: &str = include_str!("../config/cell.toml");
@@ -85,6 +85,61 @@ fn errors_name_file_field_and_line() {
         err(&t)
     );
     assert!(err("format = ").contains("TOML syntax error"));
+}
+
+#[test]
+fn keys_the_cell_does_not_take_are_warned_of_with_the_key_they_resemble() {
+    let (_, unread) = parse_cell_noting(CELL, "cell.toml").unwrap();
+    assert!(unread.is_empty(), "the shipped file: {unread:?}");
+    // A misspelt optional key is ignored as formats.md §0 says: the arm falls back to the
+    // built-in one, and the slip comes back to be warned of, at its line.
+    let t = CELL
+        .replacen("urdf = ", "urdff = ", 1)
+        .replace("[robot]\n", "[robot]\nmounting = \"floor\"\n")
+        .replace(
+            "name = \"disk_tray\"",
+            "name = \"disk_tray\"\ncolour = \"red\"",
+        )
+        + "\n[camera.top]\nserial = \"A1\"\n";
+    let (cell, unread) = parse_cell_noting(&t, "cell.toml").unwrap();
+    assert_eq!(cell.robot.urdf, None);
+    let mut got: Vec<String> = unread.iter().map(ToString::to_string).collect();
+    got.sort();
+    let mut want = vec![
+        format!(
+            "cell.toml:{}: robot.urdff: unknown key, ignored (misspelt `urdf`?)",
+            line_of(&t, "urdff = ")
+        ),
+        format!(
+            "cell.toml:{}: robot.mounting: unknown key, ignored",
+            line_of(&t, "mounting = ")
+        ),
+        format!(
+            "cell.toml:{}: feeder[1].colour: unknown key, ignored",
+            line_of(&t, "colour = ")
+        ),
+    ];
+    want.sort();
+    // Other components' sections ([camera.top]) are theirs to check.
+    assert_eq!(got, want);
+    // A misspelt required key is missing, and the message points at the likely slip.
+    let t = CELL.replace("approach_mm = 40", "aproach_mm = 40");
+    assert!(
+        err(&t).ends_with(
+            "motion.approach_mm: missing required field (the table has `aproach_mm`: misspelt?)"
+        ),
+        "{}",
+        err(&t)
+    );
+    // toml's "duplicate key" is told which.
+    let t = CELL.replace("approach_mm = 40", "approach_mm = 40\napproach_mm = 41");
+    assert_eq!(
+        err(&t),
+        format!(
+            "cell.toml:{}: TOML syntax error: duplicate key `approach_mm`",
+            line_of(&t, "approach_mm = 41")
+        )
+    );
 }
 
 proptest! {

@@ -5,7 +5,7 @@ use std::path::PathBuf;
 
 use nalgebra::{Isometry3, Vector3};
 use proptest::prelude::*;
-use teachcell::catalog::{parse_catalog, Catalog, CatalogError, ShapeKind};
+use teachcell::catalog::{parse_catalog, parse_catalog_noting, Catalog, CatalogError, ShapeKind};
 
 fn data(name: &str) -> (String, String) {
     let path: PathBuf = [env!("CARGO_MANIFEST_DIR"), "tests", "data", "formats", name]
@@ -107,6 +107,36 @@ fn valid_catalogue_reads_with_right_values() {
         Vector3::new(0.0, 0.0, -1.0)
     );
     assert_eq!(screw.symmetries[0].order, 0);
+}
+
+#[test]
+fn a_misspelt_table_of_a_part_is_read_as_extra_information_and_warned_of() {
+    let shipped = include_str!("../config/parts.toml");
+    // `[[part.grasps]]` for `[[part.grasp]]`: the catalogue still reads (extra keys are
+    // information, formats.md §0), the parts have no grasp, and the reader says which key
+    // it passed over.
+    let first = shipped.find("[[part.grasp]]").unwrap();
+    let text = format!(
+        "{}[[part.grasps]]{}",
+        &shipped[..first],
+        &shipped[first + "[[part.grasp]]".len()..]
+    );
+    let (catalog, unread) = parse_catalog_noting(&text, "parts.toml").unwrap();
+    let line = text[..first].lines().count() + 1;
+    let part = text[..first].matches("[[part]]").count() - 1;
+    let (shipped_catalog, whole) = parse_catalog_noting(shipped, "parts.toml").unwrap();
+    assert!(whole.is_empty(), "the shipped catalogue: {whole:?}");
+    assert!(
+        catalog.types[part].grasps.len() < shipped_catalog.types[part].grasps.len(),
+        "the misspelt grasp is not read"
+    );
+    let shown: Vec<String> = unread.iter().map(ToString::to_string).collect();
+    assert_eq!(
+        shown,
+        [format!(
+            "parts.toml:{line}: part[{part}].grasps: unknown key, ignored (misspelt `grasp`?)"
+        )]
+    );
 }
 
 #[test]

@@ -10,12 +10,8 @@ use std::path::{Path, PathBuf};
 
 pub const SCENARIO_FORMAT: &str = "teachcell.camsim/1";
 
-#[derive(Debug, thiserror::Error)]
-#[error("{file}: {message}")]
-pub struct ScenarioError {
-    pub file: String,
-    pub message: String,
-}
+/// One problem with a scenario: `{file}:{line}: {path}: {message}`, as the configuration's.
+pub type ScenarioError = crate::tomldoc::ReadError;
 
 /// Durations of one placement, milliseconds of scenario time.
 #[derive(Debug, Clone, Copy, Deserialize, PartialEq)]
@@ -224,6 +220,8 @@ impl Scenario {
         let file = path.display().to_string();
         let text = std::fs::read_to_string(path).map_err(|e| ScenarioError {
             file: file.clone(),
+            path: String::new(),
+            line: None,
             message: format!("cannot read: {e}"),
         })?;
         let base = path.parent().unwrap_or(Path::new("."));
@@ -238,20 +236,24 @@ impl Scenario {
         base: &Path,
         catalog: Option<Catalog>,
     ) -> Result<Scenario, ScenarioError> {
-        let fail = |message: String| ScenarioError {
+        let fail = |path: &str, message: String| ScenarioError {
             file: file.to_string(),
+            path: path.to_string(),
+            line: crate::tomldoc::line_of_path(text, path),
             message,
         };
-        let raw: ScenarioRaw =
-            crate::tomldoc::from_str(text, file).map_err(|e| fail(e.detail()))?;
+        let raw: ScenarioRaw = crate::tomldoc::from_str(text, file)?;
         if raw.format != SCENARIO_FORMAT {
-            return Err(fail(format!(
-                "format: expected \"{SCENARIO_FORMAT}\", got \"{}\"",
-                raw.format
-            )));
+            return Err(fail(
+                "format",
+                format!("expected \"{SCENARIO_FORMAT}\", got \"{}\"", raw.format),
+            ));
         }
         if !(raw.fps.is_finite() && raw.fps > 0.0 && raw.fps <= 1000.0) {
-            return Err(fail(format!("fps: must be in (0, 1000], got {}", raw.fps)));
+            return Err(fail(
+                "fps",
+                format!("must be in (0, 1000], got {}", raw.fps),
+            ));
         }
         let t = &raw.timing;
         for (name, v) in [
@@ -266,35 +268,36 @@ impl Scenario {
             ("lighting.gain_period_s", raw.lighting.gain_period_s),
         ] {
             if !(v.is_finite() && v >= 0.0) {
-                return Err(fail(format!("{name}: must be a number >= 0, got {v}")));
+                return Err(fail(name, format!("must be a number >= 0, got {v}")));
             }
         }
         let (fly, drop) = (raw.noise.depth_flying, raw.noise.depth_dropout);
         for (name, v) in [("noise.depth_flying", fly), ("noise.depth_dropout", drop)] {
             if !(v.is_finite() && (0.0..=1.0).contains(&v)) {
-                return Err(fail(format!("{name}: must be in [0, 1], got {v}")));
+                return Err(fail(name, format!("must be in [0, 1], got {v}")));
             }
         }
         if fly + drop > 1.0 {
-            return Err(fail(format!(
-                "noise.depth_dropout: with noise.depth_flying must be at most 1, got {fly} + {drop}"
-            )));
+            return Err(fail(
+                "noise.depth_dropout",
+                format!("with noise.depth_flying must be at most 1, got {fly} + {drop}"),
+            ));
         }
         if raw.lighting.light_dir.iter().all(|v| *v == 0.0) {
-            return Err(fail("lighting.light_dir: must not be zero".into()));
+            return Err(fail("lighting.light_dir", "must not be zero".into()));
         }
         let catalog_path = base.join(&raw.catalog);
         let catalog = match catalog {
             Some(c) => c,
             None => {
                 let ctext = std::fs::read_to_string(&catalog_path).map_err(|e| {
-                    fail(format!(
-                        "catalog: cannot read {}: {e}",
-                        catalog_path.display()
-                    ))
+                    fail(
+                        "catalog",
+                        format!("cannot read {}: {e}", catalog_path.display()),
+                    )
                 })?;
                 crate::catalog::parse_catalog(&ctext, &catalog_path.display().to_string())
-                    .map_err(|e| fail(format!("catalog: {e}")))?
+                    .map_err(|e| fail("catalog", e.to_string()))?
             }
         };
         let convert = |list: &[PartRaw], key: &str| -> Result<Vec<ScenarioPart>, ScenarioError> {
@@ -302,15 +305,16 @@ impl Scenario {
                 .enumerate()
                 .map(|(i, p)| {
                     let type_index = catalog.type_index(&p.type_name).ok_or_else(|| {
-                        fail(format!(
-                            "{key}[{i}].type: no part type `{}` in the catalogue",
-                            p.type_name
-                        ))
+                        fail(
+                            &format!("{key}[{i}].type"),
+                            format!("no part type `{}` in the catalogue", p.type_name),
+                        )
                     })?;
-                    let world_from_part = p
-                        .pose
-                        .to_pose()
-                        .map_err(|e| fail(format!("{key}[{i}].pose.{e}")))?;
+                    // to_pose's message opens with the field it is about ("q has norm ...").
+                    let world_from_part = p.pose.to_pose().map_err(|e| {
+                        let (field, message) = e.split_once(' ').unwrap_or(("", &e));
+                        fail(&format!("{key}[{i}].pose.{field}"), message.to_string())
+                    })?;
                     Ok(ScenarioPart {
                         id: p.id.clone(),
                         type_index,

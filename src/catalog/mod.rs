@@ -5,7 +5,7 @@
 mod parse;
 mod symmetry;
 
-pub use parse::{parse_catalog, CatalogError};
+pub use parse::{parse_catalog, parse_catalog_noting, CatalogError};
 
 use nalgebra::{Isometry3, Point3, Unit, Vector3};
 

@@ -6,7 +6,7 @@
 
 mod parse;
 
-pub use parse::{parse_cell, CellError, CELL_FORMAT, CELL_SECTIONS};
+pub use parse::{parse_cell, parse_cell_noting, CellError, CELL_FORMAT, CELL_SECTIONS};
 
 use crate::arm::collision::{CellCollider, GripperGeometry, PlacedPart};
 use crate::arm::Robot;
@@ -73,6 +73,8 @@ pub struct RobotConfig {
     /// URDF path as written (relative to the configuration file's directory); absent means
     /// the IRB 120 compiled into the program.
     pub urdf: Option<String>,
+    /// The line `urdf` is on, for an error about the file it names.
+    pub urdf_line: Option<usize>,
     /// Controller-side robot name (RAPID task's robot), e.g. `ROB_1`.
     pub name: String,
     pub world_from_base: Pose,
@@ -183,9 +185,10 @@ pub struct Feeder {
 
 /// The URDF a cell configuration names could not be had.
 #[derive(Debug, thiserror::Error)]
-#[error("{config}: robot.urdf: {message}")]
+#[error("{config}{}: robot.urdf: {message}", .line.map(|l| format!(":{l}")).unwrap_or_default())]
 pub struct RobotFileError {
     pub config: String,
+    pub line: Option<usize>,
     pub message: String,
 }
 
@@ -198,6 +201,7 @@ pub fn load_robot(cell: &CellConfig, config: &std::path::Path) -> Result<Robot, 
     };
     let fail = |message: String| RobotFileError {
         config: config.display().to_string(),
+        line: cell.robot.urdf_line,
         message,
     };
     let path = config.parent().unwrap_or(std::path::Path::new(".")).join(u);

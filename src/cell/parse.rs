@@ -13,7 +13,6 @@ pub const CELL_FORMAT: &str = "teachcell.cell/1";
 /// message (`tomldoc::ReadError`).
 pub type CellError = ReadError;
 
-/// Reads and validates a cell configuration; `file` only names the source in errors.
 /// The top-level keys the cell reader takes; the daemon's own sections are beside them.
 pub const CELL_SECTIONS: [&str; 7] = [
     "format",
@@ -25,10 +24,22 @@ pub const CELL_SECTIONS: [&str; 7] = [
     "feeder",
 ];
 
+/// Reads and validates a cell configuration; `file` only names the source in errors.
 pub fn parse_cell(text: &str, file: &str) -> Result<CellConfig, CellError> {
+    parse_cell_noting(text, file).map(|(cell, _)| cell)
+}
+
+/// As `parse_cell`, with the keys inside the cell's sections that it does not take, for
+/// the caller to warn of: a misspelt optional `urdff` would otherwise give the built-in
+/// arm without a word. Other components' sections of the file are theirs to check.
+pub fn parse_cell_noting(
+    text: &str,
+    file: &str,
+) -> Result<(CellConfig, Vec<CellError>), CellError> {
     let cx = Doc::new(text, file);
     let root_value = cx.parse()?;
-    cx.cell(&Doc::root(&root_value))
+    let cell = cx.cell(&Doc::root(&root_value))?;
+    Ok((cell, cx.unread(&root_value, &CELL_SECTIONS)))
 }
 
 type Res<T> = Result<T, CellError>;
@@ -61,9 +72,9 @@ impl<'t> Doc<'t> {
     }
 
     fn robot(&self, n: &Node) -> Res<RobotConfig> {
-        let urdf = match self.field(n, "urdf")? {
-            Some(u) => Some(self.name(&u)?),
-            None => None,
+        let (urdf, urdf_line) = match self.field(n, "urdf")? {
+            Some(u) => (Some(self.name(&u)?), u.line),
+            None => (None, None),
         };
         let name = match self.field(n, "name")? {
             Some(u) => self.name(&u)?,
@@ -71,6 +82,7 @@ impl<'t> Doc<'t> {
         };
         Ok(RobotConfig {
             urdf,
+            urdf_line,
             name,
             world_from_base: self.pose(&self.req(n, "world_from_base")?)?,
             home_joints_deg: self.numbers::<6>(&self.req(n, "home_joints_deg")?)?,

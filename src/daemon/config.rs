@@ -7,12 +7,9 @@ use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
 
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("{file}: {message}")]
-pub struct ConfigError {
-    pub file: String,
-    pub message: String,
-}
+/// One problem with the daemon's sections: `{file}:{line}: {path}: {message}`, the form
+/// of every configuration and catalogue error.
+pub type ConfigError = crate::tomldoc::ReadError;
 
 /// When a demonstration finishes without an operator's command.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
@@ -158,12 +155,14 @@ pub fn parse_daemon_config(
     file: &Path,
     env: &Env,
 ) -> Result<DaemonConfig, ConfigError> {
-    let err = |message: String| ConfigError {
-        file: file.display().to_string(),
+    let file_name = file.display().to_string();
+    let err = |path: &str, message: String| ConfigError {
+        file: file_name.clone(),
+        path: path.to_string(),
+        line: crate::tomldoc::line_of_path(text, path),
         message,
     };
-    let s: Sections =
-        crate::tomldoc::from_str(text, &file.display().to_string()).map_err(|e| err(e.detail()))?;
+    let s: Sections = crate::tomldoc::from_str(text, &file_name)?;
     let d = &s.daemon;
     if d.camera.is_empty()
         || !d
@@ -171,22 +170,28 @@ pub fn parse_daemon_config(
             .chars()
             .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-')
     {
-        return Err(err(format!(
-            "daemon.camera: {:?} is not a camera name (letters, digits, '_' or '-')",
-            d.camera
-        )));
+        return Err(err(
+            "daemon.camera",
+            format!(
+                "{:?} is not a camera name (letters, digits, '_' or '-')",
+                d.camera
+            ),
+        ));
     }
     if !is_rapid_suffix(&d.demo_name) {
-        return Err(err(format!(
-            "daemon.demo_name: {:?} must be letters, digits or '_' (it becomes part of a RAPID module name)",
-            d.demo_name
-        )));
+        return Err(err(
+            "daemon.demo_name",
+            format!(
+                "{:?} must be letters, digits or '_' (it becomes part of a RAPID module name)",
+                d.demo_name
+            ),
+        ));
     }
     if !(d.idle_finish_s.is_finite() && d.idle_finish_s > 0.0) {
-        return Err(err(format!(
-            "daemon.idle_finish_s: {} must be a positive number of seconds",
-            d.idle_finish_s
-        )));
+        return Err(err(
+            "daemon.idle_finish_s",
+            format!("{} must be a positive number of seconds", d.idle_finish_s),
+        ));
     }
     let c = &s.controller;
     for (name, v) in [
@@ -195,16 +200,17 @@ pub fn parse_daemon_config(
         ("controller.retry_max_s", c.retry_max_s),
     ] {
         if !(v.is_finite() && v > 0.0) {
-            return Err(err(format!(
-                "{name}: {v} must be a positive number of seconds"
-            )));
+            return Err(err(
+                name,
+                format!("{v} must be a positive number of seconds"),
+            ));
         }
     }
     if c.address.parse::<std::net::SocketAddr>().is_err() && !c.address.contains(':') {
-        return Err(err(format!(
-            "controller.address: {:?} is not host:port",
-            c.address
-        )));
+        return Err(err(
+            "controller.address",
+            format!("{:?} is not host:port", c.address),
+        ));
     }
     let base = file.parent().map(Path::to_path_buf).unwrap_or_default();
     let resolve = |p: &Path| {
@@ -325,17 +331,20 @@ mod tests {
         let text = "[daemon]\ncamera = \"top\"\nidle_finish_s = \"soon\"\n";
         let e = parse_daemon_config(text, Path::new("cell.toml"), &Env::default()).unwrap_err();
         let s = e.to_string();
-        assert!(
-            s.starts_with("cell.toml: line 3: daemon.idle_finish_s: "),
-            "{s}"
-        );
+        assert!(s.starts_with("cell.toml:3: daemon.idle_finish_s: "), "{s}");
         // A value of the wrong kind is named by its path, wherever serde meets it.
         for (text, path) in [
-            ("[daemon]\nkeep_demos = -1\n", "line 2: daemon.keep_demos: "),
-            ("[daemon]\nfinish = \"later\"\n", "line 2: daemon.finish: "),
+            (
+                "[daemon]\nkeep_demos = -1\n",
+                "c.toml:2: daemon.keep_demos: ",
+            ),
+            (
+                "[daemon]\nfinish = \"later\"\n",
+                "c.toml:2: daemon.finish: ",
+            ),
             (
                 "[controller]\nretry_max_s = \"x\"\n",
-                "line 2: controller.retry_max_s: ",
+                "c.toml:2: controller.retry_max_s: ",
             ),
             (
                 "[[daemon.fixed]]\nid = \"p\"\ntype = \"t\"\n",
@@ -351,7 +360,11 @@ mod tests {
             &Env::default(),
         )
         .unwrap_err();
-        assert!(e.to_string().contains("daemon.demo_name"), "{e}");
+        // Checks made after the read name the line too.
+        assert!(
+            e.to_string().starts_with("c.toml:2: daemon.demo_name: "),
+            "{e}"
+        );
         let e = parse_daemon_config(
             "[daemon]\nfinsh = 3\n",
             Path::new("c.toml"),

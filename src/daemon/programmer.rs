@@ -9,7 +9,7 @@ use super::config::ControllerSection;
 use super::run::{ExecError, ExecEvents, ExecFuture, Program, Programmer};
 use crate::arm::Robot;
 use crate::catalog::Catalog;
-use crate::cell::{parse_cell, CellConfig};
+use crate::cell::{parse_cell_noting, CellConfig, CellError};
 use crate::controller::{Client, ClientConfig, ModuleText};
 use crate::plan::{plan, PlanRequest};
 use crate::scene::InferenceResult;
@@ -21,13 +21,15 @@ pub struct CellProgrammer {
 }
 
 impl CellProgrammer {
-    /// Reads the cell sections of `text` (the file at `path`) and the URDF it names.
+    /// Reads the cell sections of `text` (the file at `path`) and the URDF it names; with
+    /// the keys of those sections it ignored, to be warned of.
     pub fn from_config(
         text: &str,
         path: &Path,
         controller: &ControllerSection,
-    ) -> Result<CellProgrammer, String> {
-        let cell = parse_cell(text, &path.display().to_string()).map_err(|e| e.to_string())?;
+    ) -> Result<(CellProgrammer, Vec<CellError>), String> {
+        let (cell, unread) =
+            parse_cell_noting(text, &path.display().to_string()).map_err(|e| e.to_string())?;
         let robot = crate::cell::load_robot(&cell, path).map_err(|e| e.to_string())?;
         let secs = Duration::from_secs_f64;
         let client = Client::new(
@@ -40,11 +42,12 @@ impl CellProgrammer {
                 ..ClientConfig::default()
             },
         );
-        Ok(CellProgrammer {
+        let programmer = CellProgrammer {
             cell,
             robot,
             client: std::sync::Arc::new(client),
-        })
+        };
+        Ok((programmer, unread))
     }
 }
 

@@ -18,7 +18,7 @@ use super::control::{self, Command, Request, Response};
 use super::notify::Notifier;
 use super::sending::{executed, finish, send_pending_if_safe, Ctx, Executed, RetryPolicy};
 use super::station::{Phase, Station, StationError};
-use crate::catalog::{parse_catalog, Catalog};
+use crate::catalog::{parse_catalog_noting, Catalog};
 use crate::frames::FrameCounters;
 use crate::scene::{InferenceResult, ScenePart};
 use std::sync::atomic::AtomicBool;
@@ -30,24 +30,18 @@ pub enum DaemonError {
         path: PathBuf,
         cause: std::io::Error,
     },
-    /// A file the configuration names (`field`) could not be read.
-    #[error("{config}: {field}: {path}: {cause}")]
+    /// A file the configuration names (`field`, on `line`) could not be read.
+    #[error("{config}{}: {field}: {path}: {cause}", .line.map(|l| format!(":{l}")).unwrap_or_default())]
     Named {
         config: PathBuf,
+        line: Option<usize>,
         field: &'static str,
         path: PathBuf,
         cause: std::io::Error,
     },
+    /// The configuration, or the catalogue it names, is wrong: file, line, field.
     #[error(transparent)]
-    Config(#[from] super::config::ConfigError),
-    #[error(transparent)]
-    Catalog(#[from] crate::catalog::CatalogError),
-    #[error("{file}: daemon.fixed[{index}]: {message}")]
-    Fixed {
-        file: String,
-        index: usize,
-        message: String,
-    },
+    Config(#[from] crate::tomldoc::ReadError),
     #[error("{0}")]
     Cell(String),
     #[error(transparent)]
@@ -127,7 +121,7 @@ fn load(path: &Path, env: &Env) -> Result<Loaded, DaemonError> {
             path.display()
         );
     }
-    let cell_programmer =
+    let (cell_programmer, unread) =
         super::programmer::CellProgrammer::from_config(&text, path, &cfg.controller)
             .map_err(DaemonError::Cell)?;
     let table_z = cell_programmer.cell().table.top_z;
@@ -135,32 +129,39 @@ fn load(path: &Path, env: &Env) -> Result<Loaded, DaemonError> {
     let named = |field: &'static str, p: &Path| {
         std::fs::read_to_string(p).map_err(|cause| DaemonError::Named {
             config: path.to_path_buf(),
+            line: crate::tomldoc::line_of_path(&text, field),
             field,
             path: p.to_path_buf(),
             cause,
         })
     };
-    let catalog = parse_catalog(
+    let (catalog, unread_catalog) = parse_catalog_noting(
         &named("daemon.catalog", &cfg.catalog)?,
         &cfg.catalog.display().to_string(),
     )?;
+    for w in unread.iter().chain(&unread_catalog) {
+        warn!("{w}");
+    }
     let mut fixed = Vec::new();
     for (index, f) in cfg.daemon.fixed.iter().enumerate() {
-        let bad = |message: String| DaemonError::Fixed {
-            file: path.display().to_string(),
-            index,
-            message,
+        let bad = |field: &str, message: String| {
+            let at = format!("daemon.fixed[{index}].{field}");
+            DaemonError::Config(crate::tomldoc::ReadError {
+                file: path.display().to_string(),
+                line: crate::tomldoc::line_of_path(&text, &at),
+                path: at,
+                message,
+            })
         };
         let type_index = catalog.type_index(&f.type_name).ok_or_else(|| {
-            bad(format!(
-                "type {:?} is not in {}",
-                f.type_name,
-                cfg.catalog.display()
-            ))
+            bad(
+                "type",
+                format!("{:?} is not in {}", f.type_name, cfg.catalog.display()),
+            )
         })?;
         let [w, x, y, z] = f.pose.q;
         if ((w * w + x * x + y * y + z * z).sqrt() - 1.0).abs() > 1e-6 {
-            return Err(bad("pose.q is not a unit quaternion within 1e-6".into()));
+            return Err(bad("pose.q", "not a unit quaternion within 1e-6".into()));
         }
         fixed.push(ScenePart {
             id: f.id.clone(),
@@ -471,8 +472,20 @@ fn add_part(
     part: super::journal::ObservedPart,
     last_change: &mut Instant,
 ) -> Response {
-    let _span =
-        info_span!("part", demo = %station.demo, id = %part.id, kind = %part.type_name).entered();
+    // A part the camera sees comes without an id (the station gives it one): the span
+    // takes the id once there is one, rather than show `id=` empty.
+    let span = info_span!(
+        "part",
+        demo = %station.demo,
+        id = tracing::field::Empty,
+        kind = %part.type_name
+    );
+    // Recorded once: a second record would print the field twice.
+    let given = !part.id.is_empty();
+    if given {
+        span.record("id", part.id.as_str());
+    }
+    let _entered = span.enter();
     match station.add(part) {
         Ok(()) => {
             *last_change = Instant::now();
@@ -481,8 +494,10 @@ fn add_part(
                 .last()
                 .map(|p| p.id.clone())
                 .unwrap_or_default();
+            if !given {
+                span.record("id", id.as_str());
+            }
             info!(
-                id = %id,
                 update_ms = station.last_update_ms,
                 relations = station.relations().len(),
                 "part added"
@@ -558,12 +573,22 @@ fn status_json(st: &Station, cfg: &DaemonConfig, sending: bool) -> serde_json::V
         "counters": st.counters,
         "pending_program": st.pending_program,
         "sending": sending,
-        "last_execution": st.last_execution.as_ref().map(|(ok, d)| serde_json::json!({"ok": ok, "detail": d})),
+        "last_execution": st.last_execution.as_ref().map(|(ok, d)| last_execution(*ok, d)),
         "set_aside": st.set_aside,
         "config": cfg.file.display().to_string(),
         "state_dir": cfg.state_dir.display().to_string(),
         "rss_kb": rss_kb(),
     })
+}
+
+/// What the controller made of the last module: `{ok, report}` when it ran through and
+/// reported in JSON (the sim's report, trajectory left out), else `{ok, detail}` with its
+/// words. The journal keeps either as text; status gives the report as the object it is.
+fn last_execution(ok: bool, detail: &str) -> serde_json::Value {
+    match serde_json::from_str::<serde_json::Value>(detail) {
+        Ok(report) if ok && report.is_object() => serde_json::json!({"ok": ok, "report": report}),
+        _ => serde_json::json!({"ok": ok, "detail": detail}),
+    }
 }
 
 /// Resident set size from /proc (Linux); None elsewhere.

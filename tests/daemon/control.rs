@@ -5,7 +5,7 @@
 
 use serde_json::json;
 
-use super::{config_text, ids, observed_parts, tmp, Daemon};
+use super::{common, config_text, ids, observed_parts, tmp, Daemon};
 
 #[test]
 fn control_socket_commands_drive_a_demonstration() {
@@ -157,4 +157,35 @@ fn the_idle_trigger_finishes_a_demonstration_without_a_command() {
             .contains("finishing"),
         "the log says why it finished"
     );
+}
+
+#[test]
+fn a_misspelt_key_is_warned_of_and_a_file_it_names_missing_is_refused_at_its_line() {
+    let dir = tmp("keys");
+    let line_of =
+        |text: &str, needle: &str| text.lines().position(|l| l.contains(needle)).unwrap() + 1;
+    // The cell's readers ignore unknown keys (formats.md §0), so a misspelt optional key
+    // would give the built-in arm in silence: the daemon starts, and its log names the slip.
+    let text = config_text("").replacen("urdf = ", "urdff = ", 1);
+    std::fs::write(dir.join("cell.toml"), &text).unwrap();
+    let mut d = Daemon::start(&dir, &[]);
+    d.signal("TERM");
+    assert!(d.wait_exit().success());
+    let log = std::fs::read_to_string(dir.join("daemon.log")).unwrap();
+    let warning = format!(
+        "cell.toml:{}: robot.urdff: unknown key, ignored (misspelt `urdf`?)",
+        line_of(&text, "urdff = ")
+    );
+    assert!(log.contains(&warning), "{warning}\nnot in:\n{log}");
+    // A catalogue that is not there stops the start with the key and its line: exit 2.
+    let text = config_text("").replace("parts.toml\"", "parts.tom\"");
+    std::fs::write(dir.join("cell.toml"), &text).unwrap();
+    let out = common::daemon_command(&dir).output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    let want = format!(
+        "cell.toml:{}: daemon.catalog: ",
+        line_of(&text, "parts.tom\"")
+    );
+    assert!(stderr.contains(&want), "{want}\nnot in:\n{stderr}");
 }

@@ -76,8 +76,9 @@ fn finish_plans_emits_and_runs_the_module_and_an_unreachable_controller_is_retri
     assert_eq!(st["counters"]["programs_failed"], 0, "{}", st["counters"]);
     assert!(st["counters"]["deliveries_failed"].as_u64() >= Some(1));
     // The sim's trajectory is kept in a file of its own, not in the journal and status.
-    let detail = st["last_execution"]["detail"].as_str().unwrap();
-    let summary: serde_json::Value = serde_json::from_str(detail).unwrap();
+    // The report is an object of the status, not JSON in a string.
+    let summary = &st["last_execution"]["report"];
+    let detail = summary.to_string();
     let placed = observed_parts(3, 5).len();
     assert_eq!(
         summary["parts"].as_array().unwrap().len(),

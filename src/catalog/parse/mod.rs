@@ -29,9 +29,20 @@ pub type CatalogError = ReadError;
 
 /// Reads and validates a catalogue; `file` is only used to name the source in errors.
 pub fn parse_catalog(text: &str, file: &str) -> Result<Catalog, CatalogError> {
+    parse_catalog_noting(text, file).map(|(catalog, _)| catalog)
+}
+
+/// As `parse_catalog`, with the keys inside its `[[part]]` tables that no reader takes
+/// (`grasps` for `grasp`), for the caller to warn of: they are ignored, as formats.md §0
+/// says, but a misspelt optional table would otherwise vanish without a word.
+pub fn parse_catalog_noting(
+    text: &str,
+    file: &str,
+) -> Result<(Catalog, Vec<CatalogError>), CatalogError> {
     let cx = Doc::new(text, file);
     let root_value = cx.parse()?;
-    cx.catalog(&Doc::root(&root_value))
+    let catalog = cx.catalog(&Doc::root(&root_value))?;
+    Ok((catalog, cx.unread(&root_value, &["part"])))
 }
 
 type Res<T> = Result<T, CatalogError>;
