@@ -14,8 +14,11 @@ pub fn plan_command(
 ) -> anyhow::Result<()> {
     use teachcell::plan::{demo_name, plan, summary, write_plan, PlanError, PlanRequest};
     let cat = load_catalog(catalog)?;
-    let res = teachcell::scene::parse_result(&read(result)?, &result.display().to_string())
+    let file = result.display().to_string();
+    let res = teachcell::scene::parse_result(&read(result)?, &file)
         .map_err(|e| BadInput(e.to_string()))?;
+    // A relation naming no feature of its part would otherwise be planned as no relation.
+    teachcell::scene::check_result(&cat, &res, &file).map_err(|e| BadInput(e.to_string()))?;
     let cell = load_cell(config)?;
     let robot = teachcell::cell::load_robot(&cell, config).map_err(|e| BadInput(e.to_string()))?;
     let stem = result
@@ -32,6 +35,7 @@ pub fn plan_command(
     };
     let p = plan(&req).map_err(|e| match e {
         PlanError::Input(m) => anyhow::Error::new(BadInput(m)),
+        PlanError::Feeder(m) => anyhow::Error::new(BadInput(format!("{}: {m}", config.display()))),
         other => anyhow::anyhow!("no plan: {other}"),
     })?;
     let json = write_plan(&p);

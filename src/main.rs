@@ -8,7 +8,7 @@ use std::process::ExitCode;
 use teachcell::catalog::{parse_catalog, parse_catalog_noting, Catalog};
 use teachcell::graph::CompatCache;
 use teachcell::infer::{infer, Method, Options, Prior};
-use teachcell::scene::{parse_scene, write_result};
+use teachcell::scene::{parse_scene_noting, write_result};
 
 mod cli_daemon;
 mod cli_demo;
@@ -304,7 +304,7 @@ fn load_catalog(path: &Path) -> anyhow::Result<Catalog> {
 
 /// Keys a reader ignored, on stderr: the command goes on (formats.md §0), the operator
 /// learns of the slip.
-fn warn_unread(unread: &[teachcell::tomldoc::ReadError]) {
+fn warn_unread(unread: &[impl std::fmt::Display]) {
     for w in unread {
         eprintln!("warning: {w}");
     }
@@ -363,8 +363,9 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         } => {
             let cat = load_catalog(&catalog)?;
             let text = read(&scene)?;
-            let sc = parse_scene(&text, &scene.display().to_string(), &cat)
+            let (sc, unread) = parse_scene_noting(&text, &scene.display().to_string(), &cat)
                 .map_err(|e| BadInput(e.to_string()))?;
+            warn_unread(&unread);
             let method = match method {
                 MethodArg::Ag => Method::Ag(Prior::ExactPair),
                 MethodArg::AgCliques => Method::Ag(Prior::Cliques),

@@ -228,11 +228,8 @@ impl<'t> Doc<'t> {
         match self.field(parent, key)? {
             Some(n) => Ok(n),
             None => {
-                let near = self
-                    .table(parent)?
-                    .keys()
-                    .map(|k| k.get_ref().as_ref())
-                    .find(|k| is_near(k, key));
+                let keys = self.table(parent)?.keys().map(|k| k.get_ref().as_ref());
+                let near = nearest(key, keys);
                 let message = match near {
                     Some(k) => format!("missing required field (the table has `{k}`: misspelt?)"),
                     None => "missing required field".to_string(),
@@ -412,14 +409,13 @@ impl Doc<'_> {
                         continue;
                     }
                     let prefix = format!("{path}.");
-                    let near = self
-                        .asked
-                        .borrow()
+                    let asked = self.asked.borrow();
+                    let siblings = asked
                         .iter()
                         .filter_map(|a| a.strip_prefix(&prefix))
-                        .filter(|a| !a.contains(['.', '[']))
-                        .find(|a| is_near(a, key))
-                        .map(str::to_string);
+                        .filter(|a| !a.contains(['.', '[']));
+                    let near = nearest(key, siblings).map(str::to_string);
+                    drop(asked);
                     let message = match near {
                         Some(n) => format!("unknown key, ignored (misspelt `{n}`?)"),
                         None => "unknown key, ignored".to_string(),
@@ -445,9 +441,16 @@ impl Doc<'_> {
     }
 }
 
+/// Of `candidates`, the one `key` is most likely a slip for, if any is near.
+pub(crate) fn nearest<'c>(key: &str, candidates: impl Iterator<Item = &'c str>) -> Option<&'c str> {
+    candidates
+        .filter(|c| is_near(key, c))
+        .min_by_key(|c| strsim::damerau_levenshtein(key, c))
+}
+
 /// Whether `a` reads as a slip of the keyboard for `b`: a letter or two off, or the same
-/// but for case and underscores.
-fn is_near(a: &str, b: &str) -> bool {
+/// but for case and underscores. The JSON readers use it too.
+pub(crate) fn is_near(a: &str, b: &str) -> bool {
     let fold = |s: &str| s.replace('_', "").to_ascii_lowercase();
     a != b && (fold(a) == fold(b) || strsim::damerau_levenshtein(a, b) <= 2.min(b.len() / 3))
 }

@@ -7,9 +7,9 @@ use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
 use proptest::prelude::*;
 use teachcell::catalog::{parse_catalog, Catalog};
 use teachcell::scene::{
-    parse_result, parse_scene, write_result, write_scene, FeatureRef, InferenceResult,
-    RelationKind, RelationRecord, ResultPart, Scene, SceneError, ScenePart, DEFAULT_SIGMA_R_DEG,
-    DEFAULT_SIGMA_T_MM,
+    parse_result, parse_scene, parse_scene_noting, write_result, write_scene, FeatureRef,
+    InferenceResult, RelationKind, RelationRecord, ResultPart, Scene, SceneError, ScenePart,
+    DEFAULT_SIGMA_R_DEG, DEFAULT_SIGMA_T_MM,
 };
 
 fn data(name: &str) -> String {
@@ -127,6 +127,34 @@ fn valid_scene_reads_with_right_values() {
     assert_eq!(screw.sigma_t, DEFAULT_SIGMA_T_MM);
     assert_eq!(screw.sigma_r_deg, DEFAULT_SIGMA_R_DEG);
     assert_eq!(quat(&screw.truth.unwrap()), [0.0, 1.0, 0.0, 0.0]);
+}
+
+#[test]
+fn a_misspelt_key_of_a_part_is_ignored_and_warned_of() {
+    let text = data("scene.json");
+    // The file's top-level "comment" is extra information; the parts have no unknown key.
+    let (_, unread) = parse_scene_noting(&text, "scene.json", &catalog()).unwrap();
+    assert!(unread.is_empty(), "{unread:?}");
+    let typo = text.replace("\"sigma_t\": 1.5", "\"sigma_tt\": 1.5");
+    let (scene, unread) = parse_scene_noting(&typo, "scene.json", &catalog()).unwrap();
+    assert_eq!(
+        scene.parts[1].sigma_t, DEFAULT_SIGMA_T_MM,
+        "the typo is not read"
+    );
+    let shown: Vec<String> = unread.iter().map(ToString::to_string).collect();
+    assert_eq!(
+        shown,
+        ["scene.json: parts[1].sigma_tt: unknown key, ignored (misspelt \"sigma_t\"?)"]
+    );
+    // A misspelt required key is missing, and says which key it likely is.
+    let typo = text.replace("\"observed\": {\"t\": [10.4", "\"observd\": {\"t\": [10.4");
+    let e = parse_scene(&typo, "scene.json", &catalog()).unwrap_err();
+    check(
+        &e,
+        "scene.json",
+        "parts[1].observed",
+        "missing required field (the object has \"observd\": misspelt?)",
+    );
 }
 
 #[test]

@@ -266,6 +266,39 @@ fn plan_command_bad_input_is_status_2_and_unplannable_is_1_with_nothing_written(
     let o = run(args("config/cell.toml", "/nonexistent/result.json"));
     assert_eq!(o.status.code(), Some(2));
 
+    // A relation naming no feature of its part is refused, not planned as no relation.
+    let mut typo = r.clone();
+    typo.relations[0].b.feature.push('x');
+    let typo_file = dir.join("typo.json");
+    std::fs::write(&typo_file, teachcell::scene::write_result(&typo)).unwrap();
+    let o = run(args("config/cell.toml", typo_file.to_str().unwrap()));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("typo.json: relations[0].b.feature: part "),
+        "{err}"
+    );
+
+    // Feeders missing: the cell's file is named, with every type that lacks one.
+    let no_feeders = dir.join("no_feeders.toml");
+    let cell_text = include_str!("../config/cell.toml").replace(
+        "urdf = \"../robots/",
+        &format!("urdf = \"{}/robots/", env!("CARGO_MANIFEST_DIR")),
+    );
+    let (from, to) = (
+        cell_text.find("[[feeder]]").unwrap(),
+        cell_text.find("\n[daemon]").unwrap(),
+    );
+    let cell_text = format!("{}{}", &cell_text[..from], &cell_text[to..]);
+    std::fs::write(&no_feeders, cell_text).unwrap();
+    let o = run(args(no_feeders.to_str().unwrap(), result.to_str().unwrap()));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("no_feeders.toml: feeder: none for the types "),
+        "{err}"
+    );
+
     // The screw moved 1 m away from the robot: out of reach, named in the message.
     let mut far = r.clone();
     let screw = far
@@ -376,8 +409,52 @@ fn missing_feeder_and_unknown_type_are_input_errors() {
     let mut c = cell();
     c.feeders.retain(|f| f.part_type != "cube");
     let e = plan_of(r, &c, &Robot::default_irb120()).unwrap_err();
-    assert!(matches!(e, PlanError::Input(_)), "{e}");
-    assert!(e.to_string().contains("no feeder"), "{e}");
+    assert!(matches!(e, PlanError::Feeder(_)), "{e}");
+    assert!(
+        e.to_string()
+            .starts_with("feeder: none for the type `cube`"),
+        "{e}"
+    );
+    // Every type without a feeder in one message, each with its first part.
+    let (_, r3) = results()
+        .iter()
+        .find(|(_, r)| r.parts.iter().any(|p| p.type_name == "stick3"))
+        .unwrap();
+    c.feeders.retain(|f| f.part_type != "stick3");
+    let first = |ty: &str| {
+        r3.parts
+            .iter()
+            .find(|p| p.type_name == ty)
+            .unwrap()
+            .id
+            .clone()
+    };
+    let mut want = [("cube", first("cube")), ("stick3", first("stick3"))];
+    want.sort_by_key(|(_, id)| r3.parts.iter().position(|p| &p.id == id));
+    let e = plan_of(r3, &c, &Robot::default_irb120())
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.starts_with(&format!(
+            "feeder: none for the types `{}` (part {}), `{}` (part {}): add a [[feeder]]",
+            want[0].0, want[0].1, want[1].0, want[1].1
+        )),
+        "{e}"
+    );
+    // A type without grasps is told so, not that its grasps are too wide.
+    let mut cat = kit();
+    let t = cat.type_index("cube").unwrap();
+    cat.types[t].grasps.clear();
+    let e = plan(&PlanRequest {
+        catalog: &cat,
+        result: r,
+        cell: &cell(),
+        robot: &Robot::default_irb120(),
+        name: "test",
+    })
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("its type has no grasp in the catalogue"), "{e}");
     let mut r2 = r.clone();
     r2.parts[1].type_name = "gear".into();
     let e = plan_of(&r2, &cell(), &Robot::default_irb120()).unwrap_err();

@@ -116,7 +116,7 @@ async fn client(stream: UnixStream, tx: mpsc::Sender<Command>) -> std::io::Resul
             Response::err(format!("request longer than {MAX_REQUEST} bytes"))
         } else {
             match serde_json::from_slice::<Request>(&line) {
-                Err(e) => Response::err(bad_request(&e)),
+                Err(e) => Response::err(bad_request(&line, &e)),
                 Ok(req) => {
                     let (otx, orx) = oneshot::channel();
                     if tx.send((req, otx)).await.is_err() {
@@ -165,15 +165,102 @@ async fn read_line_limited<R: AsyncBufReadExt + Unpin>(
     }
 }
 
-/// What a request that does not parse is told. serde lists every command it knows, the
-/// test hooks among them; the operator is shown only theirs.
-fn bad_request(e: &serde_json::Error) -> String {
-    let msg = e.to_string();
-    match msg.split_once(", expected one of") {
-        Some((head, _)) if head.starts_with("unknown variant") => format!(
-            "bad request: {head}: the commands are status, finish, reset, undo, reload and add"
-        ),
-        _ => format!("bad request: {msg}"),
+/// The commands an operator sends, as the socket spells them; the test hooks (`stall`,
+/// `crash_on_part`) are left out of what a bad request is told.
+pub const OPERATOR_COMMANDS: [&str; 6] = ["status", "finish", "reset", "undo", "reload", "add"];
+const TEST_HOOKS: [&str; 2] = ["stall", "crash_on_part"];
+
+/// What a request that does not parse is told: a `cmd` that is no command, or none, is
+/// answered with the operator's commands (found from the line itself, not from serde's
+/// wording, which lists the hooks too); anything else with serde's message.
+fn bad_request(line: &[u8], e: &serde_json::Error) -> String {
+    let commands = OPERATOR_COMMANDS.join(", ");
+    let value = serde_json::from_slice::<serde_json::Value>(line).ok();
+    let cmd = value
+        .as_ref()
+        .and_then(|v| v.as_object())
+        .map(|o| o.get("cmd"));
+    match cmd {
+        Some(None) => format!("bad request: no \"cmd\": the commands are {commands}"),
+        Some(Some(serde_json::Value::String(c)))
+            if !OPERATOR_COMMANDS.contains(&c.as_str()) && !TEST_HOOKS.contains(&c.as_str()) =>
+        {
+            format!("bad request: unknown command {c:?}: the commands are {commands}")
+        }
+        Some(Some(c)) if !c.is_string() => {
+            format!("bad request: \"cmd\" must be a string: the commands are {commands}")
+        }
+        _ => format!("bad request: {e}"),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn told(line: &str) -> String {
+        let e = serde_json::from_str::<Request>(line).unwrap_err();
+        bad_request(line.as_bytes(), &e)
+    }
+
+    #[test]
+    fn a_bad_request_is_told_the_operators_commands_and_no_hook() {
+        let list = "the commands are status, finish, reset, undo, reload, add";
+        assert_eq!(
+            told(r#"{"cmd": "halt"}"#),
+            format!("bad request: unknown command \"halt\": {list}")
+        );
+        assert_eq!(
+            told(r#"{"part": {}}"#),
+            format!("bad request: no \"cmd\": {list}")
+        );
+        assert!(told(r#"{"cmd": 3}"#).contains("must be a string"));
+        // A known command with a bad body gets serde's words, which name the field.
+        let add = told(r#"{"cmd": "add", "part": {"id": "a"}}"#);
+        assert!(add.starts_with("bad request: missing field"), "{add}");
+        assert!(told("not json").starts_with("bad request: expected"));
+        for t in [told(r#"{"cmd": "halt"}"#), told(r#"{"part": 1}"#)] {
+            assert!(!t.contains("stall") && !t.contains("crash"), "{t}");
+        }
+    }
+
+    /// Does not compile when a request is added, so that the lists above are looked at.
+    #[allow(dead_code)]
+    fn every_variant(r: &Request) {
+        match r {
+            Request::Status
+            | Request::Finish
+            | Request::Reset
+            | Request::Undo
+            | Request::Reload
+            | Request::Add { .. }
+            | Request::Stall { .. }
+            | Request::CrashOnPart => {}
+        }
+    }
+
+    #[test]
+    fn every_request_is_an_operator_command_or_a_hook() {
+        let add = r#"{"cmd": "add", "part": {"id": "c", "type": "cube",
+            "observed": {"t": [0, 0, 15], "q": [1, 0, 0, 0]}, "sigma_t": 2, "sigma_r": 2}}"#;
+        let all = [
+            serde_json::from_str::<Request>(add).unwrap(),
+            Request::Status,
+            Request::Finish,
+            Request::Reset,
+            Request::Undo,
+            Request::Reload,
+            Request::Stall { seconds: 1.0 },
+            Request::CrashOnPart,
+        ];
+        for r in all {
+            let v = serde_json::to_value(&r).unwrap();
+            let c = v["cmd"].as_str().unwrap();
+            assert!(
+                OPERATOR_COMMANDS.contains(&c) || TEST_HOOKS.contains(&c),
+                "{c}"
+            );
+        }
     }
 }
 

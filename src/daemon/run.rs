@@ -483,7 +483,7 @@ fn add_part(
     // Recorded once: a second record would print the field twice.
     let given = !part.id.is_empty();
     if given {
-        span.record("id", part.id.as_str());
+        span.record("id", tracing::field::display(&part.id));
     }
     let _entered = span.enter();
     match station.add(part) {
@@ -495,7 +495,7 @@ fn add_part(
                 .map(|p| p.id.clone())
                 .unwrap_or_default();
             if !given {
-                span.record("id", id.as_str());
+                span.record("id", tracing::field::display(&id));
             }
             info!(
                 update_ms = station.last_update_ms,

@@ -216,19 +216,21 @@ fn run_rdv(p: &Problem, opts: &Options) -> Outcome {
     let (x, chosen) = rdv::decide(p, opts);
     let cons = spanning(p, &chosen);
     let r = refine(p, &x, &cons, opts.max_sqp_iterations);
-    let mut warnings = Vec::new();
-    if !r.converged {
-        warnings.push(format!(
-            "RDV's relations cannot all hold together: refinement diverged (residual {:.3e} mm)",
-            r.max_residual
-        ));
-    }
     let exact = exact_relations(p, &r.poses);
     let relations = merge(chosen, exact);
     let max = relations
         .iter()
         .map(|c| p.relation_residual(c, &r.poses))
         .fold(0.0, f64::max);
+    let mut warnings = Vec::new();
+    if !r.converged {
+        // The figure the result reports (max_relation_residual), not the refinement's own
+        // over its spanning subset, so that the two never disagree.
+        warnings.push(format!(
+            "RDV's relations cannot all hold together: refinement diverged (largest relation \
+             residual {max:.3e} mm)"
+        ));
+    }
     Outcome {
         poses: r.poses,
         relations,

@@ -23,10 +23,14 @@ use std::collections::HashSet;
 /// Why there is no plan.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum PlanError {
-    /// The inputs do not fit together (a type missing from the catalogue, no feeder or no
-    /// usable grasp for a type): bad input, not a planning failure.
+    /// The inputs do not fit together (a type missing from the catalogue, no usable grasp
+    /// for a type): bad input, not a planning failure.
     #[error("{0}")]
     Input(String),
+    /// The cell configuration has no feeder for some of the result's types: bad input of
+    /// the configuration's, which the caller names.
+    #[error("{0}")]
+    Feeder(String),
     #[error("part {part} ({part_type}), {step}: {reason}")]
     Part {
         part: String,
@@ -160,6 +164,8 @@ fn tz(d: f64) -> Pose {
 impl<'a> Cx<'a> {
     fn new(req: &'a PlanRequest<'a>) -> Result<Cx<'a>, PlanError> {
         let mut types = Vec::new();
+        // Every type without a feeder at once: the operator adds them in one edit.
+        let mut no_feeder: Vec<(&str, &str)> = Vec::new();
         for p in &req.result.parts {
             let Some(t) = req.catalog.type_index(&p.type_name) else {
                 return Err(PlanError::Input(format!(
@@ -169,25 +175,44 @@ impl<'a> Cx<'a> {
             };
             let ty = &req.catalog.types[t];
             if !p.fixed {
-                if !req.cell.feeders.iter().any(|f| f.part_type == p.type_name) {
-                    return Err(PlanError::Input(format!(
-                        "part {} ({}): the cell configuration has no feeder for its type",
-                        p.id, p.type_name
-                    )));
-                }
-                if !ty
-                    .grasps
-                    .iter()
-                    .any(|g| g.width <= req.cell.gripper.max_opening_mm)
+                if !req.cell.feeders.iter().any(|f| f.part_type == p.type_name)
+                    && !no_feeder.iter().any(|(t, _)| *t == p.type_name)
                 {
-                    return Err(PlanError::Input(format!(
-                        "part {} ({}): no grasp in the catalogue fits the gripper's {} mm \
-                         opening",
-                        p.id, p.type_name, req.cell.gripper.max_opening_mm
-                    )));
+                    no_feeder.push((&p.type_name, &p.id));
+                }
+                let open = req.cell.gripper.max_opening_mm;
+                let narrowest = ty.grasps.iter().map(|g| g.width).reduce(f64::min);
+                match narrowest {
+                    None => {
+                        return Err(PlanError::Input(format!(
+                            "part {} ({}): its type has no grasp in the catalogue (a \
+                             [[part.grasp]] table)",
+                            p.id, p.type_name
+                        )))
+                    }
+                    Some(w) if w > open => {
+                        return Err(PlanError::Input(format!(
+                            "part {} ({}): no grasp of its type fits the gripper's {open} mm \
+                             opening (the narrowest is {w} mm)",
+                            p.id, p.type_name
+                        )))
+                    }
+                    Some(_) => {}
                 }
             }
             types.push(ty);
+        }
+        if !no_feeder.is_empty() {
+            let list: Vec<String> = no_feeder
+                .iter()
+                .map(|(t, id)| format!("`{t}` (part {id})"))
+                .collect();
+            return Err(PlanError::Feeder(format!(
+                "feeder: none for the type{} {}: add a [[feeder]] for each, with its `type` \
+                 and the `pose` where a fresh part waits",
+                if list.len() > 1 { "s" } else { "" },
+                list.join(", ")
+            )));
         }
         let cell = req.cell;
         Ok(Cx {

@@ -16,7 +16,7 @@ pub use graph::{edges, Edge, Row, Status};
 pub use project::View;
 
 use crate::catalog::Catalog;
-use crate::scene::{InferenceResult, RelationKind};
+use crate::scene::InferenceResult;
 use std::collections::HashMap;
 
 /// A result together with the file it came from, for error messages.
@@ -45,50 +45,13 @@ fn fail<T>(file: &str, path: String, message: String) -> Result<T, ReportError> 
 }
 
 /// Every part type of the result is in the catalogue and every relation names a feature of
-/// the right kind on its part's type.
+/// the right kind on its part's type (`scene::check_result`).
 pub fn check(catalog: &Catalog, named: Named) -> Result<(), ReportError> {
-    let mut type_of = HashMap::new();
-    for (i, p) in named.result.parts.iter().enumerate() {
-        let Some(t) = catalog.type_index(&p.type_name) else {
-            return fail(
-                named.file,
-                format!("parts[{i}].type"),
-                format!(
-                    "part \"{}\" has type \"{}\", which is not in the catalogue",
-                    p.id, p.type_name
-                ),
-            );
-        };
-        type_of.insert(p.id.as_str(), t);
-    }
-    for (i, r) in named.result.relations.iter().enumerate() {
-        for (end, f) in [("a", &r.a), ("b", &r.b)] {
-            let path = format!("relations[{i}].{end}");
-            let Some(&t) = type_of.get(f.part.as_str()) else {
-                return fail(
-                    named.file,
-                    format!("{path}.part"),
-                    format!("no part \"{}\" in this result", f.part),
-                );
-            };
-            let ty = &catalog.types[t];
-            let (found, what) = match r.kind {
-                RelationKind::Coplanar => (ty.planes.iter().any(|p| p.name == f.feature), "plane"),
-                RelationKind::Colinear => (ty.axes.iter().any(|a| a.name == f.feature), "axis"),
-            };
-            if !found {
-                return fail(
-                    named.file,
-                    format!("{path}.feature"),
-                    format!(
-                        "part \"{}\" (type \"{}\") has no {what} \"{}\"",
-                        f.part, ty.name, f.feature
-                    ),
-                );
-            }
-        }
-    }
-    Ok(())
+    crate::scene::check_result(catalog, named.result, named.file).map_err(|e| ReportError {
+        file: e.file,
+        path: e.path,
+        message: e.message,
+    })
 }
 
 /// The compared result is of the same scene: each of its parts is in `result`, same type.

@@ -9,7 +9,8 @@ mod write;
 
 pub use write::{write_result, write_scene};
 
-use std::collections::HashMap;
+use std::cell::RefCell;
+use std::collections::{BTreeSet, HashMap};
 use std::fmt;
 
 use nalgebra::{Isometry3, Quaternion, Translation3};
@@ -20,6 +21,7 @@ use super::{
     DEFAULT_SIGMA_R_DEG, DEFAULT_SIGMA_T_MM,
 };
 use crate::catalog::Catalog;
+use crate::tomldoc::nearest;
 
 pub const SCENE_FORMAT: &str = "teachcell.scene/1";
 pub const RESULT_FORMAT: &str = "teachcell.result/1";
@@ -61,6 +63,17 @@ pub fn parse_scene(text: &str, file: &str, catalog: &Catalog) -> Result<Scene, S
     parse_scene_with_defaults(text, file, catalog, DEFAULT_SIGMA_T_MM, DEFAULT_SIGMA_R_DEG)
 }
 
+/// As [`parse_scene`], with the keys of its parts that no reader takes, for the caller to
+/// warn of: a misspelt `sigma_tt` is ignored as formats.md §0 says, and its part would
+/// otherwise take the default sigma in silence.
+pub fn parse_scene_noting(
+    text: &str,
+    file: &str,
+    catalog: &Catalog,
+) -> Result<(Scene, Vec<SceneError>), SceneError> {
+    read_scene(text, file, catalog, DEFAULT_SIGMA_T_MM, DEFAULT_SIGMA_R_DEG)
+}
+
 /// As [`parse_scene`], for commands told other default sigmas (§2): an absent `sigma_t` or
 /// `sigma_r` takes the given value. Fixed parts carry no sigmas in the file and get these.
 pub fn parse_scene_with_defaults(
@@ -70,7 +83,17 @@ pub fn parse_scene_with_defaults(
     default_sigma_t: f64,
     default_sigma_r_deg: f64,
 ) -> Result<Scene, SceneError> {
-    let cx = Cx { file };
+    read_scene(text, file, catalog, default_sigma_t, default_sigma_r_deg).map(|(scene, _)| scene)
+}
+
+fn read_scene(
+    text: &str,
+    file: &str,
+    catalog: &Catalog,
+    default_sigma_t: f64,
+    default_sigma_r_deg: f64,
+) -> Result<(Scene, Vec<SceneError>), SceneError> {
+    let cx = Cx::new(file);
     let root_value = cx.parse_json(text)?;
     let root = Node {
         value: &root_value,
@@ -121,13 +144,14 @@ pub fn parse_scene_with_defaults(
             truth,
         });
     }
-    Ok(Scene { parts })
+    let unread = cx.unread(&root_value, "parts");
+    Ok((Scene { parts }, unread))
 }
 
 /// Reads a result file. Types cannot be checked without a catalogue; relations are checked
 /// against the result's own parts (§3: two different parts, at least one not fixed).
 pub fn parse_result(text: &str, file: &str) -> Result<InferenceResult, SceneError> {
-    let cx = Cx { file };
+    let cx = Cx::new(file);
     let root_value = cx.parse_json(text)?;
     let root = Node {
         value: &root_value,
@@ -229,6 +253,9 @@ struct Node<'a> {
 
 struct Cx<'f> {
     file: &'f str,
+    /// Every path asked for, present or not, and every array item walked: what `unread`
+    /// leaves out.
+    asked: RefCell<BTreeSet<String>>,
 }
 
 type Res<T> = Result<T, SceneError>;
@@ -249,7 +276,13 @@ fn describe(v: &Value) -> String {
     kind.to_string()
 }
 
-impl Cx<'_> {
+impl<'f> Cx<'f> {
+    fn new(file: &'f str) -> Self {
+        Cx {
+            file,
+            asked: RefCell::new(BTreeSet::new()),
+        }
+    }
     fn err<T>(&self, path: &str, message: impl fmt::Display) -> Res<T> {
         Err(SceneError {
             file: self.file.to_string(),
@@ -289,29 +322,96 @@ impl Cx<'_> {
 
     fn field<'a>(&self, parent: &Node<'a>, key: &str) -> Res<Option<Node<'a>>> {
         let map = self.object(parent)?;
-        Ok(map.get(key).map(|value| Node {
-            value,
-            path: join(&parent.path, key),
-        }))
+        let path = join(&parent.path, key);
+        self.asked.borrow_mut().insert(path.clone());
+        Ok(map.get(key).map(|value| Node { value, path }))
     }
 
     fn req<'a>(&self, parent: &Node<'a>, key: &str) -> Res<Node<'a>> {
         match self.field(parent, key)? {
             Some(n) => Ok(n),
-            None => self.err(&join(&parent.path, key), "missing required field"),
+            None => {
+                let near = nearest(key, self.object(parent)?.keys().map(String::as_str));
+                let message = match near {
+                    Some(k) => {
+                        format!("missing required field (the object has \"{k}\": misspelt?)")
+                    }
+                    None => "missing required field".to_string(),
+                };
+                self.err(&join(&parent.path, key), message)
+            }
+        }
+    }
+
+    /// The keys inside `section`'s objects (the parts) that the reader walked but never
+    /// asked for, each as a warning with the key it resembles.
+    fn unread(&self, root: &Value, section: &str) -> Vec<SceneError> {
+        let mut out = Vec::new();
+        if let Some(v) = root.get(section) {
+            if self.asked.borrow().contains(section) {
+                self.unread_below(v, section, &mut out);
+            }
+        }
+        out
+    }
+
+    fn unread_below(&self, value: &Value, path: &str, out: &mut Vec<SceneError>) {
+        match value {
+            Value::Object(map) => {
+                for (key, v) in map {
+                    let child = join(path, key);
+                    if self.asked.borrow().contains(&child) {
+                        self.unread_below(v, &child, out);
+                        continue;
+                    }
+                    let prefix = format!("{path}.");
+                    let asked = self.asked.borrow();
+                    let siblings = asked
+                        .iter()
+                        .filter_map(|a| a.strip_prefix(&prefix))
+                        .filter(|a| !a.contains(['.', '[']));
+                    let near = nearest(key, siblings).map(str::to_string);
+                    drop(asked);
+                    let message = match near {
+                        Some(n) => format!("unknown key, ignored (misspelt \"{n}\"?)"),
+                        None => "unknown key, ignored".to_string(),
+                    };
+                    out.push(SceneError {
+                        file: self.file.to_string(),
+                        path: child,
+                        message,
+                        line: None,
+                        column: None,
+                    });
+                }
+            }
+            Value::Array(items) => {
+                for (i, v) in items.iter().enumerate() {
+                    let child = format!("{path}[{i}]");
+                    if self.asked.borrow().contains(&child) {
+                        self.unread_below(v, &child, out);
+                    }
+                }
+            }
+            _ => {}
         }
     }
 
     fn array<'a>(&self, node: &Node<'a>) -> Res<Vec<Node<'a>>> {
         match node.value {
-            Value::Array(items) => Ok(items
-                .iter()
-                .enumerate()
-                .map(|(i, value)| Node {
-                    value,
-                    path: format!("{}[{i}]", node.path),
-                })
-                .collect()),
+            Value::Array(items) => {
+                let nodes: Vec<Node<'a>> = items
+                    .iter()
+                    .enumerate()
+                    .map(|(i, value)| Node {
+                        value,
+                        path: format!("{}[{i}]", node.path),
+                    })
+                    .collect();
+                let mut asked = self.asked.borrow_mut();
+                asked.extend(nodes.iter().map(|n| n.path.clone()));
+                Ok(nodes)
+            }
             v => self.fail(node, format!("expected an array, found {}", describe(v))),
         }
     }

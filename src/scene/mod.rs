@@ -1,9 +1,13 @@
 //! Scenes (formats.md §2: one demonstration as observed) and results (§3: what inference
 //! concluded), with their JSON readers and writers.
 
+mod check;
 mod json;
 
-pub use json::{parse_result, parse_scene, write_result, write_scene, SceneError};
+pub use check::check_result;
+pub use json::{
+    parse_result, parse_scene, parse_scene_noting, write_result, write_scene, SceneError,
+};
 
 pub use crate::geometry::RelationKind;
 use nalgebra::Isometry3;

@@ -41,7 +41,9 @@ impl<'t> Doc<'t> {
             if dist.abs() > SAMPLE_TOL_MM {
                 return self.fail(
                     sn,
-                    format!("sample is {dist} mm off its plane (tolerance {SAMPLE_TOL_MM:e} mm)"),
+                    format!(
+                        "sample is {dist:.3e} mm off its plane (tolerance {SAMPLE_TOL_MM:e} mm)"
+                    ),
                 );
             }
         }
@@ -74,7 +76,9 @@ impl<'t> Doc<'t> {
             if dist > SAMPLE_TOL_MM {
                 return self.fail(
                     sn,
-                    format!("sample is {dist} mm off its axis (tolerance {SAMPLE_TOL_MM:e} mm)"),
+                    format!(
+                        "sample is {dist:.3e} mm off its axis (tolerance {SAMPLE_TOL_MM:e} mm)"
+                    ),
                 );
             }
         }
