@@ -310,12 +310,18 @@ fn warn_unread(unread: &[impl std::fmt::Display]) {
     }
 }
 
-/// The cell configuration at `path`, its unknown keys warned of.
+/// The cell configuration at `path`, its unknown keys and sections warned of.
 fn load_cell(path: &Path) -> anyhow::Result<teachcell::cell::CellConfig> {
-    let (cell, unread) =
-        teachcell::cell::parse_cell_noting(&read(path)?, &path.display().to_string())
-            .map_err(|e| BadInput(e.to_string()))?;
+    let text = read(path)?;
+    let (cell, unread) = teachcell::cell::parse_cell_noting(&text, &path.display().to_string())
+        .map_err(|e| BadInput(e.to_string()))?;
     warn_unread(&unread);
+    for name in teachcell::daemon::config::unknown_sections(&text) {
+        eprintln!(
+            "warning: {}: [{name}] is no section teachcell reads: ignored (misspelt?)",
+            path.display()
+        );
+    }
     Ok(cell)
 }
 

@@ -53,13 +53,33 @@ pub fn from_str<T: serde::de::DeserializeOwned>(text: &str, file: &str) -> Res<T
         file: file.to_string(),
         path,
         line: e.span().map(|s| doc.line_of(s.start)),
-        message: doc.with_key(e),
+        message: with_near_field(&doc.with_key(e)),
     };
     let de = toml::Deserializer::parse(text).map_err(|e| fail(&e, String::new()))?;
     serde_path_to_error::deserialize(de).map_err(|e| {
         let path = e.path().to_string();
         fail(e.inner(), if path == "." { String::new() } else { path })
     })
+}
+
+/// serde's "unknown field `finsh`, expected one of `state_dir`, …" with the field it is
+/// most likely a slip for put first. Only an addition: any other wording is left as it is.
+fn with_near_field(message: &str) -> String {
+    let hint = (|| {
+        let rest = message.strip_prefix("unknown field `")?;
+        let (field, expected) = rest.split_once("`, expected ")?;
+        // "one of `a`, `b`, `c`", "`a` or `b`", "`a`"
+        let list = expected.strip_prefix("one of ").unwrap_or(expected);
+        let keys = list
+            .split(", ")
+            .flat_map(|k| k.split(" or "))
+            .map(|k| k.trim_matches('`'));
+        let near = nearest(field, keys)?;
+        Some(format!(
+            "unknown field `{field}` (misspelt `{near}`?), expected {expected}"
+        ))
+    })();
+    hint.unwrap_or_else(|| message.to_string())
 }
 
 /// The line of the key at `path` (`daemon.camera`, `daemon.fixed[1].id`) in `text`: for
@@ -228,12 +248,24 @@ impl<'t> Doc<'t> {
         match self.field(parent, key)? {
             Some(n) => Ok(n),
             None => {
-                let keys = self.table(parent)?.keys().map(|k| k.get_ref().as_ref());
-                let near = nearest(key, keys);
-                let message = match near {
+                let keys: Vec<&str> = self
+                    .table(parent)?
+                    .keys()
+                    .map(|k| k.get_ref().as_ref())
+                    .collect();
+                let asked = self.asked.borrow();
+                let message = match nearest(key, keys.iter().copied()) {
                     Some(k) => format!("missing required field (the table has `{k}`: misspelt?)"),
-                    None => "missing required field".to_string(),
+                    // A slip in an optional key can make this one required (`fixd`).
+                    None => match slip(&asked, &parent.path, &keys) {
+                        Some((k, meant)) => format!(
+                            "missing required field (the table has `{k}`, which no reader \
+                             takes: misspelt `{meant}`?)"
+                        ),
+                        None => "missing required field".to_string(),
+                    },
                 };
+                drop(asked);
                 self.err(&Self::child_path(parent, key), parent.line, message)
             }
         }
@@ -384,8 +416,13 @@ impl Doc<'_> {
     /// a misspelt optional key (`urdff`) would otherwise fall back to its default without a
     /// word. Call after the read. Tables the reader never entered, and the sections'
     /// siblings (other components' sections of a shared file), are left alone.
+    /// With no `sections`, the whole file is the reader's, its top-level keys included.
     pub fn unread(&self, root: &DeValue, sections: &[&str]) -> Vec<ReadError> {
         let mut out = Vec::new();
+        if sections.is_empty() {
+            self.unread_below(root, "", &mut out);
+            return out;
+        }
         let DeValue::Table(top) = root else {
             return out;
         };
@@ -403,12 +440,20 @@ impl Doc<'_> {
             DeValue::Table(t) => {
                 for (k, v) in t {
                     let key: &str = k.get_ref().as_ref();
-                    let child = format!("{path}.{key}");
+                    let child = if path.is_empty() {
+                        key.to_string()
+                    } else {
+                        format!("{path}.{key}")
+                    };
                     if self.asked.borrow().contains(&child) {
                         self.unread_below(v.get_ref(), &child, out);
                         continue;
                     }
-                    let prefix = format!("{path}.");
+                    let prefix = if path.is_empty() {
+                        String::new()
+                    } else {
+                        format!("{path}.")
+                    };
                     let asked = self.asked.borrow();
                     let siblings = asked
                         .iter()
@@ -418,6 +463,9 @@ impl Doc<'_> {
                     drop(asked);
                     let message = match near {
                         Some(n) => format!("unknown key, ignored (misspelt `{n}`?)"),
+                        // A file's own top-level extras (`comment`) are what formats.md
+                        // allows them for; only a likely slip among them is worth a word.
+                        None if path.is_empty() => continue,
                         None => "unknown key, ignored".to_string(),
                     };
                     out.push(ReadError {
@@ -441,6 +489,31 @@ impl Doc<'_> {
     }
 }
 
+/// A key of an object (`keys`, at `parent`) that the reader never asked for but is a slip
+/// for a sibling it asked for and did not find: `(key, sibling)`.
+pub(crate) fn slip(
+    asked: &BTreeSet<String>,
+    parent: &str,
+    keys: &[&str],
+) -> Option<(String, String)> {
+    let child = |k: &str| {
+        if parent.is_empty() {
+            k.to_string()
+        } else {
+            format!("{parent}.{k}")
+        }
+    };
+    let prefix = child("");
+    let absent: Vec<&str> = asked
+        .iter()
+        .filter_map(|a| a.strip_prefix(prefix.as_str()))
+        .filter(|a| !a.contains(['.', '[']) && !keys.contains(a))
+        .collect();
+    keys.iter()
+        .filter(|k| !asked.contains(&child(k)))
+        .find_map(|k| nearest(k, absent.iter().copied()).map(|m| (k.to_string(), m.to_string())))
+}
+
 /// Of `candidates`, the one `key` is most likely a slip for, if any is near.
 pub(crate) fn nearest<'c>(key: &str, candidates: impl Iterator<Item = &'c str>) -> Option<&'c str> {
     candidates
@@ -451,8 +524,37 @@ pub(crate) fn nearest<'c>(key: &str, candidates: impl Iterator<Item = &'c str>) 
 /// Whether `a` reads as a slip of the keyboard for `b`: a letter or two off, or the same
 /// but for case and underscores. The JSON readers use it too.
 pub(crate) fn is_near(a: &str, b: &str) -> bool {
+    if a == b {
+        return false;
+    }
     let fold = |s: &str| s.replace('_', "").to_ascii_lowercase();
-    a != b && (fold(a) == fold(b) || strsim::damerau_levenshtein(a, b) <= 2.min(b.len() / 3))
+    // A plural for a singular (`symmetries`, `grasps`), a unit left off or added (`mass`
+    // for `mass_kg`, `width_mm` for `width`).
+    let singular = |s: &str| {
+        let f = fold(s);
+        match f.strip_suffix("ies") {
+            Some(stem) => format!("{stem}y"),
+            None => f.strip_suffix('s').map(str::to_string).unwrap_or(f),
+        }
+    };
+    let unit_of = |long: &str, short: &str| {
+        long.strip_prefix(short)
+            .is_some_and(|rest| rest.starts_with('_') && rest.len() <= 4)
+    };
+    if fold(a) == fold(b) || singular(a) == singular(b) || unit_of(a, b) || unit_of(b, a) {
+        return true;
+    }
+    let d = strsim::damerau_levenshtein(a, b);
+    if d > 2.min(b.len() / 3) {
+        return false;
+    }
+    // Two letters off in one short word is another word (`min_` for `max_`), not a slip.
+    let (ta, tb): (Vec<&str>, Vec<&str>) = (a.split('_').collect(), b.split('_').collect());
+    let swapped_word = d == 2
+        && ta.len() == tb.len()
+        && ta.iter().zip(&tb).filter(|(x, y)| x != y).count() == 1
+        && ta.iter().zip(&tb).any(|(x, y)| x != y && y.len() <= 3);
+    !swapped_word
 }
 
 /// A TOML type with its article, for messages.
@@ -484,6 +586,38 @@ mod tests {
     }
 
     #[test]
+    fn serdes_unknown_field_is_told_the_near_one() {
+        #[derive(Debug, serde::Deserialize)]
+        #[serde(deny_unknown_fields)]
+        #[allow(dead_code)]
+        struct Two {
+            finish: Option<String>,
+            keep_demos: Option<u32>,
+        }
+        #[derive(Debug, serde::Deserialize)]
+        #[serde(deny_unknown_fields)]
+        #[allow(dead_code)]
+        struct Three {
+            finish: Option<String>,
+            keep_demos: Option<u32>,
+            camera: Option<String>,
+        }
+        let e = from_str::<Two>("finsh = \"idle\"\n", "c.toml").unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "c.toml:1: finsh: unknown field `finsh` (misspelt `finish`?), expected `finish` or `keep_demos`"
+        );
+        let e = from_str::<Three>("keep_demo = 3\n", "c.toml").unwrap_err();
+        assert!(
+            e.to_string()
+                .contains("unknown field `keep_demo` (misspelt `keep_demos`?), expected one of "),
+            "{e}"
+        );
+        let e = from_str::<Three>("colour = 1\n", "c.toml").unwrap_err();
+        assert!(!e.to_string().contains("misspelt"), "{e}");
+    }
+
+    #[test]
     fn a_slip_is_near_and_another_word_is_not() {
         assert!(is_near("urdff", "urdf"));
         assert!(is_near("aproach_mm", "approach_mm"));
@@ -491,5 +625,12 @@ mod tests {
         assert!(!is_near("name", "type"));
         assert!(!is_near("t", "q"));
         assert!(!is_near("urdf", "urdf"));
+        assert!(is_near("symmetries", "symmetry"));
+        assert!(is_near("grasps", "grasp"));
+        assert!(is_near("mass", "mass_kg"));
+        assert!(is_near("width_mm", "width"));
+        assert!(is_near("aproch_mm", "approach_mm"));
+        assert!(!is_near("min_opening_mm", "max_opening_mm"));
+        assert!(!is_near("top", "bottom"));
     }
 }

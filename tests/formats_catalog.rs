@@ -140,6 +140,26 @@ fn a_misspelt_table_of_a_part_is_read_as_extra_information_and_warned_of() {
 }
 
 #[test]
+fn a_files_own_extras_pass_in_silence_and_a_slip_among_them_is_told() {
+    let (text, file) = data("catalog.toml");
+    assert!(
+        text.contains("\ncomment = "),
+        "the test file carries an extra top-level key"
+    );
+    let (_, unread) = parse_catalog_noting(&text, &file).unwrap();
+    assert!(unread.is_empty(), "{unread:?}");
+    let typo = format!("formt = \"teachcell.catalog/2\"\n{text}");
+    let (_, unread) = parse_catalog_noting(&typo, &file).unwrap();
+    let shown: Vec<String> = unread.iter().map(ToString::to_string).collect();
+    assert_eq!(
+        shown,
+        [format!(
+            "{file}:1: formt: unknown key, ignored (misspelt `format`?)"
+        )]
+    );
+}
+
+#[test]
 fn quaternion_within_tolerance_is_kept_as_written() {
     let (text, file) = data("catalog.toml");
     // Norm 1 + 5e-7: inside the 1e-6 tolerance, so accepted, and not renormalised.

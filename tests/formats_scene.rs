@@ -155,6 +155,15 @@ fn a_misspelt_key_of_a_part_is_ignored_and_warned_of() {
         "parts[1].observed",
         "missing required field (the object has \"observd\": misspelt?)",
     );
+    // A slip in an optional key that makes another required is pointed at too.
+    let typo = text.replace("\"fixed\": true", "\"fixd\": true");
+    let e = parse_scene(&typo, "scene.json", &catalog()).unwrap_err();
+    check(
+        &e,
+        "scene.json",
+        "parts[0].observed",
+        "(the object has \"fixd\", which no reader takes: misspelt \"fixed\"?)",
+    );
 }
 
 #[test]

@@ -455,6 +455,16 @@ fn missing_feeder_and_unknown_type_are_input_errors() {
     .unwrap_err()
     .to_string();
     assert!(e.contains("its type has no grasp in the catalogue"), "{e}");
+    // Feeders missing are told first, all of them, even where a grasp is missing too.
+    let e = plan(&PlanRequest {
+        catalog: &cat,
+        result: r3,
+        cell: &c,
+        robot: &Robot::default_irb120(),
+        name: "test",
+    })
+    .unwrap_err();
+    assert!(matches!(e, PlanError::Feeder(_)), "{e}");
     let mut r2 = r.clone();
     r2.parts[1].type_name = "gear".into();
     let e = plan_of(&r2, &cell(), &Robot::default_irb120()).unwrap_err();

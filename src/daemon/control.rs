@@ -253,13 +253,19 @@ mod tests {
             Request::Stall { seconds: 1.0 },
             Request::CrashOnPart,
         ];
+        let mut names = Vec::new();
         for r in all {
             let v = serde_json::to_value(&r).unwrap();
-            let c = v["cmd"].as_str().unwrap();
+            let c = v["cmd"].as_str().unwrap().to_string();
             assert!(
-                OPERATOR_COMMANDS.contains(&c) || TEST_HOOKS.contains(&c),
+                OPERATOR_COMMANDS.contains(&c.as_str()) || TEST_HOOKS.contains(&c.as_str()),
                 "{c}"
             );
+            names.push(c);
+        }
+        // And the other way: no name in the lists that is no request.
+        for c in OPERATOR_COMMANDS.iter().chain(&TEST_HOOKS) {
+            assert!(names.iter().any(|n| n == c), "{c} is no request");
         }
     }
 }

@@ -11,10 +11,12 @@ use crate::arm::Robot;
 use crate::catalog::Catalog;
 use crate::cell::{parse_cell_noting, CellConfig, CellError};
 use crate::controller::{Client, ClientConfig, ModuleText};
-use crate::plan::{plan, PlanRequest};
+use crate::plan::{plan, PlanError, PlanRequest};
 use crate::scene::InferenceResult;
 
 pub struct CellProgrammer {
+    /// The configuration file, named in what the planner finds missing from it.
+    config: std::path::PathBuf,
     cell: CellConfig,
     robot: Robot,
     client: std::sync::Arc<Client>,
@@ -43,6 +45,7 @@ impl CellProgrammer {
             },
         );
         let programmer = CellProgrammer {
+            config: path.to_path_buf(),
             cell,
             robot,
             client: std::sync::Arc::new(client),
@@ -71,7 +74,10 @@ impl Programmer for CellProgrammer {
             robot: &self.robot,
             name: demo,
         };
-        let plan = plan(&req).map_err(|e| format!("plan: {e}"))?;
+        let plan = plan(&req).map_err(|e| match e {
+            PlanError::Feeder(m) => format!("plan: {}: {m}", self.config.display()),
+            e => format!("plan: {e}"),
+        })?;
         let text = crate::rapid::emit(&plan).map_err(|e| format!("RAPID: {e}"))?;
         Ok(Program {
             module: crate::rapid::module_name(&plan),

@@ -172,8 +172,11 @@ fn finish_ag(p: &Problem, cem: &cem::CemOutcome, opts: &Options) -> Outcome {
                 .map(|c| p.relation_residual(c, &r.poses))
                 .fold(0.0, f64::max);
             if !r.converged {
+                // Not max_relation_residual: the relations reported are those that hold
+                // exactly, the residual quoted is of the constraints that would not.
                 warnings.push(format!(
-                    "refinement did not converge (residual {:.3e} mm)",
+                    "refinement did not converge (its constraints' residual {:.3e} mm; the \
+                     relations listed are those that hold exactly at its poses)",
                     r.max_residual
                 ));
             }

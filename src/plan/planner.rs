@@ -166,6 +166,9 @@ impl<'a> Cx<'a> {
         let mut types = Vec::new();
         // Every type without a feeder at once: the operator adds them in one edit.
         let mut no_feeder: Vec<(&str, &str)> = Vec::new();
+        // The first part without a usable grasp, told after the feeders (the whole list
+        // of those is worth more than one grasp).
+        let mut no_grasp: Option<String> = None;
         for p in &req.result.parts {
             let Some(t) = req.catalog.type_index(&p.type_name) else {
                 return Err(PlanError::Input(format!(
@@ -182,23 +185,20 @@ impl<'a> Cx<'a> {
                 }
                 let open = req.cell.gripper.max_opening_mm;
                 let narrowest = ty.grasps.iter().map(|g| g.width).reduce(f64::min);
-                match narrowest {
-                    None => {
-                        return Err(PlanError::Input(format!(
-                            "part {} ({}): its type has no grasp in the catalogue (a \
-                             [[part.grasp]] table)",
-                            p.id, p.type_name
-                        )))
-                    }
-                    Some(w) if w > open => {
-                        return Err(PlanError::Input(format!(
-                            "part {} ({}): no grasp of its type fits the gripper's {open} mm \
-                             opening (the narrowest is {w} mm)",
-                            p.id, p.type_name
-                        )))
-                    }
-                    Some(_) => {}
-                }
+                let problem = match narrowest {
+                    None => Some(format!(
+                        "part {} ({}): its type has no grasp in the catalogue (a \
+                         [[part.grasp]] table)",
+                        p.id, p.type_name
+                    )),
+                    Some(w) if w > open => Some(format!(
+                        "part {} ({}): no grasp of its type fits the gripper's {open} mm \
+                         opening (the narrowest is {w} mm)",
+                        p.id, p.type_name
+                    )),
+                    Some(_) => None,
+                };
+                no_grasp = no_grasp.or(problem);
             }
             types.push(ty);
         }
@@ -213,6 +213,9 @@ impl<'a> Cx<'a> {
                 if list.len() > 1 { "s" } else { "" },
                 list.join(", ")
             )));
+        }
+        if let Some(m) = no_grasp {
+            return Err(PlanError::Input(m));
         }
         let cell = req.cell;
         Ok(Cx {

@@ -21,7 +21,7 @@ use super::{
     DEFAULT_SIGMA_R_DEG, DEFAULT_SIGMA_T_MM,
 };
 use crate::catalog::Catalog;
-use crate::tomldoc::nearest;
+use crate::tomldoc::{nearest, slip};
 
 pub const SCENE_FORMAT: &str = "teachcell.scene/1";
 pub const RESULT_FORMAT: &str = "teachcell.result/1";
@@ -331,13 +331,22 @@ impl<'f> Cx<'f> {
         match self.field(parent, key)? {
             Some(n) => Ok(n),
             None => {
-                let near = nearest(key, self.object(parent)?.keys().map(String::as_str));
-                let message = match near {
+                let keys: Vec<&str> = self.object(parent)?.keys().map(String::as_str).collect();
+                let asked = self.asked.borrow();
+                let message = match nearest(key, keys.iter().copied()) {
                     Some(k) => {
                         format!("missing required field (the object has \"{k}\": misspelt?)")
                     }
-                    None => "missing required field".to_string(),
+                    // A slip in an optional key can make this one required (`fixd`).
+                    None => match slip(&asked, &parent.path, &keys) {
+                        Some((k, meant)) => format!(
+                            "missing required field (the object has \"{k}\", which no reader \
+                             takes: misspelt \"{meant}\"?)"
+                        ),
+                        None => "missing required field".to_string(),
+                    },
                 };
+                drop(asked);
                 self.err(&join(&parent.path, key), message)
             }
         }

@@ -33,7 +33,8 @@ fn control_socket_commands_drive_a_demonstration() {
     assert_eq!(r["ok"], false);
     let e = r["error"].as_str().unwrap();
     assert!(
-        e.contains("nonsense") && e.contains("reload and add"),
+        e.contains("nonsense")
+            && e.contains("the commands are status, finish, reset, undo, reload, add"),
         "{e}"
     );
     assert!(!e.contains("stall"), "the test hooks are not offered: {e}");
@@ -180,9 +181,25 @@ fn a_misspelt_key_is_warned_of_and_a_file_it_names_missing_is_refused_at_its_lin
     // A catalogue that is not there stops the start with the key and its line: exit 2.
     let text = config_text("").replace("parts.toml\"", "parts.tom\"");
     std::fs::write(dir.join("cell.toml"), &text).unwrap();
-    let out = common::daemon_command(&dir).output().unwrap();
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    // Waited for with a limit: a daemon that took the file would never exit by itself.
+    let mut child = common::daemon_command(&dir)
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let t = std::time::Instant::now();
+    let status = loop {
+        if let Some(s) = child.try_wait().unwrap() {
+            break s;
+        }
+        if t.elapsed() > std::time::Duration::from_secs(60) {
+            let _ = child.kill();
+            panic!("the daemon started on a catalogue that is not there");
+        }
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    };
+    let mut stderr = String::new();
+    std::io::Read::read_to_string(&mut child.stderr.take().unwrap(), &mut stderr).unwrap();
+    assert_eq!(status.code(), Some(2), "{stderr}");
     let want = format!(
         "cell.toml:{}: daemon.catalog: ",
         line_of(&text, "parts.tom\"")

@@ -32,8 +32,8 @@ pub fn parse_catalog(text: &str, file: &str) -> Result<Catalog, CatalogError> {
     parse_catalog_noting(text, file).map(|(catalog, _)| catalog)
 }
 
-/// As `parse_catalog`, with the keys inside its `[[part]]` tables that no reader takes
-/// (`grasps` for `grasp`), for the caller to warn of: they are ignored, as formats.md §0
+/// As `parse_catalog`, with the keys that no reader takes (`grasps` for `grasp`,
+/// `parts` for `part`), for the caller to warn of: they are ignored, as formats.md §0
 /// says, but a misspelt optional table would otherwise vanish without a word.
 pub fn parse_catalog_noting(
     text: &str,
@@ -42,7 +42,9 @@ pub fn parse_catalog_noting(
     let cx = Doc::new(text, file);
     let root_value = cx.parse()?;
     let catalog = cx.catalog(&Doc::root(&root_value))?;
-    Ok((catalog, cx.unread(&root_value, &["part"])))
+    // The catalogue is the reader's whole file: a misspelt `[[parts]]` would otherwise
+    // read as a catalogue of no part.
+    Ok((catalog, cx.unread(&root_value, &[])))
 }
 
 type Res<T> = Result<T, CatalogError>;
