@@ -449,18 +449,8 @@ impl Doc<'_> {
                         self.unread_below(v.get_ref(), &child, out);
                         continue;
                     }
-                    let prefix = if path.is_empty() {
-                        String::new()
-                    } else {
-                        format!("{path}.")
-                    };
-                    let asked = self.asked.borrow();
-                    let siblings = asked
-                        .iter()
-                        .filter_map(|a| a.strip_prefix(&prefix))
-                        .filter(|a| !a.contains(['.', '[']));
-                    let near = nearest(key, siblings).map(str::to_string);
-                    drop(asked);
+                    let near =
+                        nearest(key, asked_under(&self.asked.borrow(), path)).map(str::to_string);
                     let message = match near {
                         Some(n) => format!("unknown key, ignored (misspelt `{n}`?)"),
                         // A file's own top-level extras (`comment`) are what formats.md
@@ -503,15 +493,28 @@ pub(crate) fn slip(
             format!("{parent}.{k}")
         }
     };
-    let prefix = child("");
-    let absent: Vec<&str> = asked
-        .iter()
-        .filter_map(|a| a.strip_prefix(prefix.as_str()))
-        .filter(|a| !a.contains(['.', '[']) && !keys.contains(a))
+    let absent: Vec<&str> = asked_under(asked, parent)
+        .filter(|a| !keys.contains(a))
         .collect();
     keys.iter()
         .filter(|k| !asked.contains(&child(k)))
         .find_map(|k| nearest(k, absent.iter().copied()).map(|m| (k.to_string(), m.to_string())))
+}
+
+/// The keys a reader asked for directly under `parent` ("" for the root), present or not.
+pub(crate) fn asked_under<'s>(
+    asked: &'s BTreeSet<String>,
+    parent: &str,
+) -> impl Iterator<Item = &'s str> {
+    let prefix = if parent.is_empty() {
+        String::new()
+    } else {
+        format!("{parent}.")
+    };
+    asked
+        .iter()
+        .filter_map(move |a| a.strip_prefix(prefix.as_str()))
+        .filter(|a| !a.contains(['.', '[']))
 }
 
 /// Of `candidates`, the one `key` is most likely a slip for, if any is near.

@@ -21,7 +21,7 @@ use super::{
     DEFAULT_SIGMA_R_DEG, DEFAULT_SIGMA_T_MM,
 };
 use crate::catalog::Catalog;
-use crate::tomldoc::{nearest, slip};
+use crate::tomldoc::{asked_under, nearest, slip};
 
 pub const SCENE_FORMAT: &str = "teachcell.scene/1";
 pub const RESULT_FORMAT: &str = "teachcell.result/1";
@@ -373,14 +373,8 @@ impl<'f> Cx<'f> {
                         self.unread_below(v, &child, out);
                         continue;
                     }
-                    let prefix = format!("{path}.");
-                    let asked = self.asked.borrow();
-                    let siblings = asked
-                        .iter()
-                        .filter_map(|a| a.strip_prefix(&prefix))
-                        .filter(|a| !a.contains(['.', '[']));
-                    let near = nearest(key, siblings).map(str::to_string);
-                    drop(asked);
+                    let near =
+                        nearest(key, asked_under(&self.asked.borrow(), path)).map(str::to_string);
                     let message = match near {
                         Some(n) => format!("unknown key, ignored (misspelt \"{n}\"?)"),
                         None => "unknown key, ignored".to_string(),
