@@ -110,6 +110,9 @@ impl Station {
             .unwrap_or_else(|| root.join("tests/data/scenarios/t7_real_task.toml"));
         let scenario =
             teachcell::camsim::Scenario::load(&scenario_path).map_err(|e| anyhow!("{e}"))?;
+        for w in &scenario.unread {
+            eprintln!("warning: {w}");
+        }
         let cam = &scenario.camera;
         let q = PoseRecord::from_pose(&cam.world_from_camera);
 

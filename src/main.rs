@@ -326,7 +326,9 @@ fn load_cell(path: &Path) -> anyhow::Result<teachcell::cell::CellConfig> {
 }
 
 fn load_scenario(path: &Path) -> anyhow::Result<teachcell::camsim::Scenario> {
-    teachcell::camsim::Scenario::load(path).map_err(|e| BadInput(e.to_string()).into())
+    let scenario = teachcell::camsim::Scenario::load(path).map_err(|e| BadInput(e.to_string()))?;
+    warn_unread(&scenario.unread);
+    Ok(scenario)
 }
 
 mod cli_vision;

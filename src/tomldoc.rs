@@ -48,6 +48,17 @@ pub type Res<T> = Result<T, ReadError>;
 /// `part[0]` for a field missing from the first `[[part]]`) and the line toml found the
 /// problem on.
 pub fn from_str<T: serde::de::DeserializeOwned>(text: &str, file: &str) -> Res<T> {
+    from_str_noting(text, file).map(|(value, _)| value)
+}
+
+/// As `from_str`, with the keys serde passed over (a struct without
+/// `deny_unknown_fields` ignores them, as formats.md §0 says), each at its line, for the
+/// caller to warn of: a misspelt `depth_sigm_mm` would otherwise take the default in
+/// silence.
+pub fn from_str_noting<T: serde::de::DeserializeOwned>(
+    text: &str,
+    file: &str,
+) -> Res<(T, Vec<ReadError>)> {
     let doc = Doc::new(text, file);
     let fail = |e: &toml::de::Error, path: String| ReadError {
         file: file.to_string(),
@@ -56,10 +67,39 @@ pub fn from_str<T: serde::de::DeserializeOwned>(text: &str, file: &str) -> Res<T
         message: with_near_field(&doc.with_key(e)),
     };
     let de = toml::Deserializer::parse(text).map_err(|e| fail(&e, String::new()))?;
-    serde_path_to_error::deserialize(de).map_err(|e| {
+    let mut ignored = Vec::new();
+    let mut note = |p: serde_ignored::Path| ignored.push(indexed(&p.to_string()));
+    let value = serde_path_to_error::deserialize(serde_ignored::Deserializer::new(de, &mut note))
+        .map_err(|e| {
         let path = e.path().to_string();
         fail(e.inner(), if path == "." { String::new() } else { path })
-    })
+    })?;
+    let unread = ignored
+        .into_iter()
+        .map(|path| ReadError {
+            file: file.to_string(),
+            line: line_of_path(text, &path),
+            path,
+            message: "unknown key, ignored".to_string(),
+        })
+        .collect();
+    Ok((value, unread))
+}
+
+/// serde_ignored's `part.0.colour` in formats.md's form, `part[0].colour`.
+fn indexed(path: &str) -> String {
+    let mut out = String::new();
+    for segment in path.split('.') {
+        if !segment.is_empty() && segment.bytes().all(|b| b.is_ascii_digit()) {
+            out.push_str(&format!("[{segment}]"));
+        } else {
+            if !out.is_empty() {
+                out.push('.');
+            }
+            out.push_str(segment);
+        }
+    }
+    out
 }
 
 /// serde's "unknown field `finsh`, expected one of `state_dir`, …" with the field it is

@@ -381,6 +381,40 @@ fn classifier_file_round_trips_and_bad_files_name_the_problem() {
 }
 
 #[test]
+fn a_scenarios_misspelt_key_is_ignored_and_warned_of_at_its_line() {
+    for f in std::fs::read_dir("tests/data/scenarios").unwrap() {
+        let path = f.unwrap().path();
+        let sc = Scenario::load(&path).unwrap();
+        assert!(sc.unread.is_empty(), "{}: {:?}", path.display(), sc.unread);
+    }
+    let text = std::fs::read_to_string("tests/data/scenarios/t2_cube_tower.toml").unwrap();
+    let bad = text.replace("depth_sigma_mm = 1.0", "depth_sigm_mm = 3.0");
+    assert_ne!(bad, text, "test edit applied");
+    let sc = Scenario::parse(&bad, "s.toml", Path::new("tests/data/scenarios"), None).unwrap();
+    let line = bad
+        .lines()
+        .position(|l| l.starts_with("depth_sigm_mm"))
+        .unwrap()
+        + 1;
+    let shown: Vec<String> = sc.unread.iter().map(ToString::to_string).collect();
+    assert_eq!(
+        shown,
+        [format!(
+            "s.toml:{line}: noise.depth_sigm_mm: unknown key, ignored"
+        )]
+    );
+    // And in an array of tables, the item named as formats.md counts it.
+    let first = bad.find("[[part]]").unwrap();
+    let bad = format!("{}[[part]]\ncolour = 1{}", &bad[..first], &bad[first + 8..]);
+    let sc = Scenario::parse(&bad, "s.toml", Path::new("tests/data/scenarios"), None).unwrap();
+    assert!(
+        sc.unread.iter().any(|e| e.path == "part[0].colour"),
+        "{:?}",
+        sc.unread
+    );
+}
+
+#[test]
 fn scenario_errors_name_file_and_field() {
     let text = std::fs::read_to_string("tests/data/scenarios/t2_cube_tower.toml").unwrap();
     let bad = text.replace(

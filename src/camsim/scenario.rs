@@ -212,6 +212,9 @@ pub struct Scenario {
     pub fixed: Vec<ScenarioPart>,
     /// Added one by one, in this order.
     pub parts: Vec<ScenarioPart>,
+    /// Keys of the file no field takes (ignored, as this page's readers do), for the
+    /// caller to warn of.
+    pub unread: Vec<ScenarioError>,
 }
 
 impl Scenario {
@@ -242,7 +245,7 @@ impl Scenario {
             line: crate::tomldoc::line_of_path(text, path),
             message,
         };
-        let raw: ScenarioRaw = crate::tomldoc::from_str(text, file)?;
+        let (raw, unread): (ScenarioRaw, _) = crate::tomldoc::from_str_noting(text, file)?;
         if raw.format != SCENARIO_FORMAT {
             return Err(fail(
                 "format",
@@ -338,6 +341,7 @@ impl Scenario {
             lighting: raw.lighting,
             fixed,
             parts,
+            unread,
         })
     }
 }
