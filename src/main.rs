@@ -316,12 +316,10 @@ fn load_cell(path: &Path) -> anyhow::Result<teachcell::cell::CellConfig> {
     let (cell, unread) = teachcell::cell::parse_cell_noting(&text, &path.display().to_string())
         .map_err(|e| BadInput(e.to_string()))?;
     warn_unread(&unread);
-    for name in teachcell::daemon::config::unknown_sections(&text) {
-        eprintln!(
-            "warning: {}: [{name}] is no section teachcell reads: ignored (misspelt?)",
-            path.display()
-        );
-    }
+    warn_unread(&teachcell::daemon::config::unknown_sections(
+        &text,
+        &path.display().to_string(),
+    ));
     Ok(cell)
 }
 

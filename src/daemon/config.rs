@@ -232,15 +232,25 @@ pub fn parse_daemon_config(
     })
 }
 
-/// Top-level keys of the configuration that nothing reads: a misspelt `[controler]` would
-/// otherwise leave the controller at its default address without a word.
-pub fn unknown_sections(text: &str) -> Vec<String> {
+/// Top-level keys of the configuration at `file` that nothing reads, each as a warning at
+/// its line: a misspelt `[controler]` would otherwise leave the controller at its default
+/// address without a word. The daemon logs them, `plan` and `sim` print them.
+pub fn unknown_sections(text: &str, file: &str) -> Vec<ConfigError> {
     let Ok(table) = toml::from_str::<toml::Table>(text) else {
         return Vec::new();
     };
     let known =
         |k: &str| crate::cell::CELL_SECTIONS.contains(&k) || k == "daemon" || k == "controller";
-    table.keys().filter(|k| !known(k)).cloned().collect()
+    table
+        .keys()
+        .filter(|k| !known(k))
+        .map(|k| ConfigError {
+            file: file.to_string(),
+            path: k.clone(),
+            line: crate::tomldoc::line_of_path(text, k),
+            message: "no section teachcell reads: ignored (misspelt?)".to_string(),
+        })
+        .collect()
 }
 
 /// Where the unit's `RuntimeDirectory=teachcell` puts the control socket.
@@ -403,12 +413,19 @@ mod tests {
     #[test]
     fn a_misspelt_section_is_found() {
         let text = include_str!("../../config/cell.toml");
-        assert!(
-            unknown_sections(text).is_empty(),
-            "{:?}",
-            unknown_sections(text)
-        );
+        let none = unknown_sections(text, "cell.toml");
+        assert!(none.is_empty(), "{none:?}");
         let text = text.replace("[controller]", "[controler]");
-        assert_eq!(unknown_sections(&text), ["controler"]);
+        let line = text.lines().position(|l| l == "[controler]").unwrap() + 1;
+        let found: Vec<String> = unknown_sections(&text, "cell.toml")
+            .iter()
+            .map(ToString::to_string)
+            .collect();
+        assert_eq!(
+            found,
+            [format!(
+                "cell.toml:{line}: controler: no section teachcell reads: ignored (misspelt?)"
+            )]
+        );
     }
 }

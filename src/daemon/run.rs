@@ -115,11 +115,8 @@ fn load(path: &Path, env: &Env) -> Result<Loaded, DaemonError> {
     };
     let text = read(path)?;
     let cfg = parse_daemon_config(&text, path, env)?;
-    for name in super::config::unknown_sections(&text) {
-        warn!(
-            "{}: [{name}] is no section teachcell reads: ignored (misspelt?)",
-            path.display()
-        );
+    for w in super::config::unknown_sections(&text, &path.display().to_string()) {
+        warn!("{w}");
     }
     let (cell_programmer, unread) =
         super::programmer::CellProgrammer::from_config(&text, path, &cfg.controller)
